@@ -1,0 +1,63 @@
+"""Fixed-size FIFO replay buffer on preallocated numpy arrays."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .rng import get_rng_state, set_rng_state
+
+_FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated", "truncated")
+
+
+class ReplayBuffer:
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed=None):
+        self.capacity = int(capacity)
+        self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)
+        self.actions = np.zeros((capacity, act_dim), dtype=np.float32)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        # Kept apart because they mean different things to the critic target:
+        # a termination ends the return, a truncation (time limit) does not.
+        self.terminated = np.zeros(capacity, dtype=bool)
+        self.truncated = np.zeros(capacity, dtype=bool)
+        self.pos = 0
+        self.size = 0
+        self.rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, obs, action, reward, next_obs, terminated, truncated) -> None:
+        i = self.pos
+        self.obs[i] = obs
+        self.actions[i] = action
+        self.rewards[i] = reward
+        self.next_obs[i] = next_obs
+        self.terminated[i] = terminated
+        self.truncated[i] = truncated
+        self.pos = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size: int) -> dict[str, np.ndarray]:
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        idx = self.rng.integers(0, self.size, size=batch_size)
+        return {name: getattr(self, name)[idx] for name in _FIELDS}
+
+    def state_dict(self) -> dict:
+        # Only the filled part is stored; torch tensors so torch.load(weights_only=True) works.
+        out = {name: torch.from_numpy(getattr(self, name)[: self.size].copy()) for name in _FIELDS}
+        out.update(pos=self.pos, size=self.size, capacity=self.capacity,
+                   rng=get_rng_state(self.rng))
+        return out
+
+    def load_state_dict(self, state: dict) -> None:
+        if state["capacity"] != self.capacity:
+            raise ValueError(f"buffer capacity {self.capacity} != saved {state['capacity']}")
+        n = state["size"]
+        for name in _FIELDS:
+            data = state[name]
+            data = data.numpy() if isinstance(data, torch.Tensor) else np.asarray(data)
+            getattr(self, name)[:n] = data
+        self.pos, self.size = state["pos"], n
+        set_rng_state(self.rng, state["rng"])

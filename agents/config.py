@@ -1,0 +1,105 @@
+"""DDPG hyperparameters: one dataclass, every field documented right under it."""
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import textwrap
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, Tuple
+
+
+@dataclass
+class DDPGConfig:
+    gamma: float = 0.98
+    """discount factor"""
+    tau: float = 0.005
+    """target smoothing coefficient: target = tau * online + (1 - tau) * target"""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor"""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critic"""
+    batch_size: int = 256
+    """minibatch size sampled from the replay buffer per update"""
+    buffer_size: int = 1_000_000
+    """replay buffer capacity in transitions"""
+    learning_starts: int = 2000
+    """env steps of uniform random actions before learning and policy actions start"""
+    actor_hidden: Tuple[int, ...] = (512, 64)
+    """actor hidden layer widths (ReLU), followed by a tanh output"""
+    critic_hidden: Tuple[int, ...] = (512, 64)
+    """critic hidden layer widths; the first layer takes concat(state, action)"""
+    noise: str = "gaussian"
+    """exploration noise: one of gaussian, ou, none"""
+    noise_sigma: float = 0.2
+    """initial exploration noise std, in units of half the action range"""
+    noise_decay_steps: int = 0
+    """noise calls over which sigma decays linearly to noise_sigma_final (0 = no decay)"""
+    noise_sigma_final: float = 0.05
+    """exploration noise std after the decay"""
+    ou_theta: float = 0.15
+    """mean-reversion rate of the Ornstein-Uhlenbeck noise"""
+    updates_per_step: int = 1
+    """gradient updates per env step once learning has started"""
+    policy_delay: int = 1
+    """update actor and targets once every this many critic updates"""
+    norm: str = "none"
+    """normalisation after each hidden linear layer: one of none, layer, batch"""
+    weight_decay: float = 0.0
+    """L2 weight decay of the critic optimiser"""
+    grad_clip: float = 0.0
+    """max gradient norm for actor and critic (0 = off)"""
+
+    def __post_init__(self):
+        # JSON/argparse round trips turn tuples into lists; keep one canonical type.
+        self.actor_hidden = tuple(int(h) for h in self.actor_hidden)
+        self.critic_hidden = tuple(int(h) for h in self.critic_hidden)
+        if self.noise not in ("gaussian", "ou", "none"):
+            raise ValueError(f"noise must be gaussian, ou or none, got {self.noise!r}")
+        if self.norm not in ("none", "layer", "batch"):
+            raise ValueError(f"norm must be none, layer or batch, got {self.norm!r}")
+        if self.policy_delay < 1 or self.updates_per_step < 1:
+            raise ValueError("policy_delay and updates_per_step must be >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "DDPGConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown {cls.__name__} keys: {', '.join(unknown)}")
+        return cls(**d)
+
+    @classmethod
+    def field_help(cls) -> dict[str, str]:
+        """Field name -> its docstring, e.g. for argparse help=."""
+        return dict(_field_docstrings(cls))
+
+    def describe(self) -> str:
+        helps = self.field_help()
+        lines = []
+        for f in dataclasses.fields(self):
+            left = f"{f.name} = {getattr(self, f.name)!r}"
+            lines.append(f"{left:<32}  # {helps.get(f.name, '')}".rstrip(" #"))
+        return "\n".join(lines)
+
+
+@lru_cache(maxsize=None)
+def _field_docstrings(cls) -> tuple[tuple[str, str], ...]:
+    # The docstrings are plain string expressions, invisible at runtime, so read
+    # them back from the class source: an annotated assignment followed by a string.
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError):  # no source (e.g. frozen build): help is optional
+        return ()
+    body = tree.body[0].body
+    out = []
+    for node, nxt in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)
+                and isinstance(nxt.value.value, str)):
+            out.append((node.target.id, " ".join(nxt.value.value.split())))
+    return tuple(out)

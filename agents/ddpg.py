@@ -1,0 +1,164 @@
+"""DDPG (Lillicrap et al., 2016): deterministic actor, Q critic, soft target networks."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .config import DDPGConfig
+from .networks import Actor, Critic
+from .noise import make_noise
+from .rng import get_rng_state, set_rng_state
+
+
+class DDPG:
+    def __init__(self, obs_dim: int, action_low, action_high,
+                 config: DDPGConfig | None = None, device=None, seed: int = 0):
+        self.config = cfg = config if config is not None else DDPGConfig()
+        if device is None:
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        self.device = torch.device(device)
+        self.action_low = np.asarray(action_low, dtype=np.float32).reshape(-1)
+        self.action_high = np.asarray(action_high, dtype=np.float32).reshape(-1)
+        self.act_dim = self.action_low.size
+        self.obs_dim = int(obs_dim)
+        self.seed = seed
+
+        # Weights are drawn from a private seed inside fork_rng, so the same seed
+        # gives the same networks without disturbing the caller's global torch RNG.
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.actor = Actor(obs_dim, self.action_low, self.action_high,
+                               cfg.actor_hidden, cfg.norm)
+            self.critic = Critic(obs_dim, self.act_dim, cfg.critic_hidden, cfg.norm)
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critic_target_net = copy.deepcopy(self.critic)
+        for net in (self.actor, self.critic, self.actor_target, self.critic_target_net):
+            net.to(self.device)
+        # Targets only ever run inference; eval mode makes batch norm use the
+        # (soft-updated) running statistics instead of the current batch.
+        self.actor_target.eval()
+        self.critic_target_net.eval()
+        for p in (*self.actor_target.parameters(), *self.critic_target_net.parameters()):
+            p.requires_grad_(False)
+
+        self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
+        # Weight decay on the critic only, as in the DDPG paper.
+        self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr,
+                                             weight_decay=cfg.weight_decay)
+
+        noise_seed, rng_seed = np.random.SeedSequence(seed).spawn(2)
+        self.noise = make_noise(cfg, self.act_dim, noise_seed)
+        self.rng = np.random.default_rng(rng_seed)
+        self.num_updates = 0
+        self._last_actor_loss = float("nan")
+
+    # ----------------------------------------------------------------- acting
+    def random_action(self) -> np.ndarray:
+        return self.rng.uniform(self.action_low, self.action_high).astype(np.float32)
+
+    @torch.no_grad()
+    def act(self, obs, explore: bool) -> np.ndarray:
+        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
+        # Single observations would break batch norm in train mode.
+        was_training = self.actor.training
+        self.actor.eval()
+        action = self.actor(obs_t.unsqueeze(0))[0].cpu().numpy()
+        self.actor.train(was_training)
+        if explore:
+            half_range = (self.action_high - self.action_low) / 2.0
+            action = action + self.noise() * half_range
+        return np.clip(action, self.action_low, self.action_high).astype(np.float32)
+
+    def reset_noise(self) -> None:
+        """Call at the start of every episode (matters for OU noise)."""
+        self.noise.reset()
+
+    # --------------------------------------------------------------- learning
+    def _to_tensors(self, batch: dict) -> dict[str, torch.Tensor]:
+        # as_tensor is a no-op for tensors already on the device.
+        return {k: torch.as_tensor(v, device=self.device).float() for k, v in batch.items()}
+
+    @torch.no_grad()
+    def critic_target(self, batch: dict) -> torch.Tensor:
+        """y = r + gamma * (1 - terminated) * Q'(s', mu'(s')), shape (B,).
+
+        Only terminations cut the bootstrap: a time-limit truncation is not a
+        property of the state, so the value beyond it still counts.
+        """
+        b = self._to_tensors(batch)
+        next_q = self.critic_target_net(b["next_obs"], self.actor_target(b["next_obs"])).view(-1)
+        not_done = 1.0 - b["terminated"].view(-1)
+        return b["rewards"].view(-1) + self.config.gamma * not_done * next_q
+
+    def update(self, batch: dict) -> dict[str, float]:
+        cfg = self.config
+        b = self._to_tensors(batch)
+
+        target = self.critic_target(b)
+        q = self.critic(b["obs"], b["actions"]).view(-1)
+        critic_loss = F.mse_loss(q, target)
+        self.critic_optim.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.grad_clip)
+        self.critic_optim.step()
+
+        if self.num_updates % cfg.policy_delay == 0:
+            actor_loss = -self.critic(b["obs"], self.actor(b["obs"])).mean()
+            self.actor_optim.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            # The actor step also left gradients in the critic; they are cleared
+            # by the next critic zero_grad and never applied.
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
+            self.actor_optim.step()
+            self._last_actor_loss = actor_loss.item()
+            self.soft_update(cfg.tau)
+        self.num_updates += 1
+
+        return {"critic_loss": critic_loss.item(),
+                "actor_loss": self._last_actor_loss,
+                "q_mean": q.mean().item()}
+
+    @torch.no_grad()
+    def soft_update(self, tau: float) -> None:
+        """target = tau * online + (1 - tau) * target, for parameters and float buffers."""
+        for online, target in ((self.actor, self.actor_target),
+                               (self.critic, self.critic_target_net)):
+            # Float buffers (batch norm running stats) follow the same rule; integer
+            # ones (num_batches_tracked) are bookkeeping and are left alone.
+            src = [t for t in (*online.parameters(), *online.buffers()) if t.is_floating_point()]
+            dst = [t for t in (*target.parameters(), *target.buffers()) if t.is_floating_point()]
+            torch._foreach_lerp_(dst, src, tau)
+
+    # ------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        """Tensors and plain python only, so torch.load(weights_only=True) accepts it."""
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target_net.state_dict(),
+            "actor_optim": self.actor_optim.state_dict(),
+            "critic_optim": self.critic_optim.state_dict(),
+            "noise": self.noise.state_dict(),
+            "rng": get_rng_state(self.rng),
+            "num_updates": self.num_updates,
+            "last_actor_loss": self._last_actor_loss,
+            "config": self.config.to_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critic_target_net.load_state_dict(state["critic_target"])
+        self.actor_optim.load_state_dict(state["actor_optim"])
+        self.critic_optim.load_state_dict(state["critic_optim"])
+        self.noise.load_state_dict(state["noise"])
+        set_rng_state(self.rng, state["rng"])
+        self.num_updates = int(state["num_updates"])
+        self._last_actor_loss = float(state.get("last_actor_loss", float("nan")))

@@ -1,0 +1,59 @@
+"""Actor and critic MLPs (DDPG paper layout, cleanrl-style action scaling)."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+FINAL_INIT = 3e-3
+"""final layers start near zero so initial actions and Q values are small (DDPG paper)"""
+
+
+def _norm_layer(kind: str, width: int) -> nn.Module:
+    if kind == "layer":
+        return nn.LayerNorm(width)
+    if kind == "batch":
+        return nn.BatchNorm1d(width)
+    if kind == "none":
+        return nn.Identity()
+    raise ValueError(f"norm must be none, layer or batch, got {kind!r}")
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, norm: str = "none") -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(in_dim, width), _norm_layer(norm, width), nn.ReLU()]
+        in_dim = width
+    final = nn.Linear(in_dim, out_dim)
+    nn.init.uniform_(final.weight, -FINAL_INIT, FINAL_INIT)
+    nn.init.uniform_(final.bias, -FINAL_INIT, FINAL_INIT)
+    layers.append(final)
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    def __init__(self, obs_dim: int, action_low, action_high,
+                 hidden: Sequence[int] = (512, 64), norm: str = "none"):
+        super().__init__()
+        low = torch.as_tensor(np.asarray(action_low, dtype=np.float32))
+        high = torch.as_tensor(np.asarray(action_high, dtype=np.float32))
+        self.net = mlp(obs_dim, hidden, low.numel(), norm)
+        # Buffers, not parameters: they move with .to(device) and are saved in the
+        # state dict, but the optimiser never touches them.
+        self.register_buffer("action_scale", (high - low) / 2.0)
+        self.register_buffer("action_bias", (high + low) / 2.0)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs)) * self.action_scale + self.action_bias
+
+
+class Critic(nn.Module):
+    def __init__(self, obs_dim: int, act_dim: int,
+                 hidden: Sequence[int] = (512, 64), norm: str = "none"):
+        super().__init__()
+        self.net = mlp(obs_dim + act_dim, hidden, 1, norm)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, action], dim=-1))

@@ -1,0 +1,104 @@
+"""Exploration noise with optional linear sigma decay.
+
+Samples are in units of the normalised action range; the agent scales them by
+half the action range, so sigma means the same thing for every env.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .rng import get_rng_state, set_rng_state
+
+
+class _DecayingNoise:
+    def __init__(self, size: int, sigma: float, seed=None, decay_steps: int = 0,
+                 sigma_final: float | None = None):
+        self.size = int(size)
+        self.sigma_initial = float(sigma)
+        self.sigma_final = float(sigma if sigma_final is None else sigma_final)
+        self.decay_steps = int(decay_steps)
+        self.calls = 0
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def sigma(self) -> float:
+        if self.decay_steps <= 0:
+            return self.sigma_initial
+        frac = min(1.0, self.calls / self.decay_steps)
+        return self.sigma_initial + frac * (self.sigma_final - self.sigma_initial)
+
+    def step(self) -> None:
+        self.calls += 1
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self) -> np.ndarray:
+        sample = self._sample(self.sigma)
+        self.step()
+        return sample.astype(np.float32)
+
+    def _sample(self, sigma: float) -> np.ndarray:
+        raise NotImplementedError
+
+    def state_dict(self) -> dict:
+        return {"calls": self.calls, "rng": get_rng_state(self.rng)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.calls = int(state["calls"])
+        set_rng_state(self.rng, state["rng"])
+
+
+class GaussianNoise(_DecayingNoise):
+    def _sample(self, sigma):
+        return sigma * self.rng.standard_normal(self.size)
+
+
+class OrnsteinUhlenbeckNoise(_DecayingNoise):
+    """Temporally correlated noise from the DDPG paper: dx = -theta x dt + sigma dW."""
+
+    def __init__(self, size: int, sigma: float, theta: float = 0.15, dt: float = 1.0,
+                 seed=None, decay_steps: int = 0, sigma_final: float | None = None):
+        super().__init__(size, sigma, seed, decay_steps, sigma_final)
+        self.theta, self.dt = float(theta), float(dt)
+        self.state = np.zeros(self.size)
+
+    def reset(self) -> None:
+        # A new episode must not inherit the previous episode's drift.
+        self.state = np.zeros(self.size)
+
+    def _sample(self, sigma):
+        self.state = (self.state - self.theta * self.state * self.dt
+                      + sigma * np.sqrt(self.dt) * self.rng.standard_normal(self.size))
+        return self.state.copy()
+
+    def state_dict(self) -> dict:
+        return {**super().state_dict(), "ou_state": self.state.tolist()}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.state = np.asarray(state["ou_state"], dtype=np.float64)
+
+
+class ZeroNoise(_DecayingNoise):
+    """noise="none": same interface, always zero (the rng is kept only for symmetry)."""
+
+    def __init__(self, size: int, seed=None):
+        super().__init__(size, 0.0, seed)
+
+    def _sample(self, sigma):
+        return np.zeros(self.size)
+
+
+def make_noise(config, size: int, seed=None) -> _DecayingNoise:
+    if config.noise == "gaussian":
+        return GaussianNoise(size, config.noise_sigma, seed=seed,
+                             decay_steps=config.noise_decay_steps,
+                             sigma_final=config.noise_sigma_final)
+    if config.noise == "ou":
+        return OrnsteinUhlenbeckNoise(size, config.noise_sigma, theta=config.ou_theta,
+                                      seed=seed, decay_steps=config.noise_decay_steps,
+                                      sigma_final=config.noise_sigma_final)
+    if config.noise == "none":
+        return ZeroNoise(size, seed=seed)
+    raise ValueError(f"noise must be gaussian, ou or none, got {config.noise!r}")

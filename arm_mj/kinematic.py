@@ -1,0 +1,41 @@
+"""The seeds' arm in numpy: trigonometric forward kinematics and angle += action * dt.
+
+This is the oracle the MuJoCo arm is checked against (tests/test_kinematic.py):
+nothing here imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def forward_kinematics(angles, link_lengths) -> np.ndarray:
+    """Joint points after the base for relative joint angles, base at the origin.
+
+    The seeds' formula, for any number of links: point k is the sum over links
+    i <= k of L_i (cos, sin)(q_0 + ... + q_i). Accepts a batch: angles of shape
+    (..., n) give points of shape (..., n, 2) (elbow, ..., finger).
+    """
+    angles = np.asarray(angles, dtype=float)
+    lengths = np.asarray(link_lengths, dtype=float)
+    absolute = np.cumsum(angles, axis=-1)
+    links = lengths[..., None] * np.stack([np.cos(absolute), np.sin(absolute)], axis=-1)
+    return np.cumsum(links, axis=-2)
+
+
+class KinematicArm:
+    """The seeds' arm: angles integrate the action, clipped to the joint limits."""
+
+    def __init__(self, link_lengths, joint_ranges, dt: float = 0.1):
+        self.link_lengths = np.asarray(link_lengths, dtype=float)
+        self.joint_ranges = np.asarray(joint_ranges, dtype=float)
+        self.dt = dt
+        self.angles = np.zeros(len(self.link_lengths))
+
+    def step(self, action) -> np.ndarray:
+        action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        self.angles = np.clip(self.angles + action * self.dt, self.joint_ranges[:, 0], self.joint_ranges[:, 1])
+        return self.points()
+
+    def points(self) -> np.ndarray:
+        return forward_kinematics(self.angles, self.link_lengths)

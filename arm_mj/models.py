@@ -1,0 +1,217 @@
+"""Find an arm's MJCF file, check it has what the task needs, and compile it in
+one actuator mode.
+
+The MJCF files carry no actuators. The mode is chosen here, at load time, by
+adding one actuator per joint that takes its numbers from the file's `servo` or
+`motor` default class, so one file serves every mode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+MODES = ("kinematic", "position", "torque")
+FINGER_SITE = "finger"
+TARGET_BODY = "target"
+
+# Used when a user's own model has no `servo` / `motor` default class; the same
+# numbers as assets/common.xml.
+_FALLBACK_SERVO = dict(kp=5.0, dampratio=1.0, forcerange=(-1.0, 1.0))
+_FALLBACK_MOTOR_GEAR = 0.15
+
+
+class ModelError(ValueError):
+    """An arm model that the reach task cannot use, with what to change."""
+
+
+def assets_dir() -> Path:
+    """The folder holding the bundled MJCF models.
+
+    Installed from a wheel they sit inside the package (arm_mj/assets); in a
+    source checkout or an editable install they sit at the repository's top
+    level (assets/).
+    """
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "assets", here.parent / "assets"):
+        if (candidate / "two_link.xml").is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"arm_mj's bundled models are missing: looked in {here / 'assets'} and "
+        f"{here.parent / 'assets'}. Reinstall arm_mj (pip install .)."
+    )
+
+
+def bundled_models() -> list[str]:
+    """Names of the arms shipped in assets/, e.g. ['three_link', 'two_link']."""
+    return sorted(p.stem for p in assets_dir().glob("*_link.xml"))
+
+
+def resolve_model_path(name_or_path: str | Path) -> Path:
+    """Turn `--model` into a file: a bundled name ('two_link', 'three_link.xml')
+    or a path to the user's own MJCF arm."""
+    candidate = Path(name_or_path).expanduser()
+    if candidate.is_file():
+        return candidate.resolve()
+    stem = candidate.name[:-4] if candidate.name.endswith(".xml") else candidate.name
+    if candidate.parent == Path(".") and stem in bundled_models():
+        return assets_dir() / f"{stem}.xml"
+    raise ModelError(
+        f"no arm model '{name_or_path}': it is neither a file nor a bundled model. "
+        f"Bundled models: {', '.join(bundled_models())}; or pass the path to an MJCF file."
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmModel:
+    """A compiled arm in one actuator mode, with the geometry the task needs."""
+
+    name: str
+    path: Path
+    mode: str
+    model: mujoco.MjModel
+    joint_names: tuple[str, ...]
+    link_lengths: np.ndarray
+    """lengths of the links, base joint to finger, measured in the model (m)"""
+    joint_ranges: np.ndarray
+    """(n, 2) joint limits in rad; (-inf, inf) for an unlimited joint"""
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def reach(self) -> float:
+        """R: the sum of the link lengths."""
+        return float(self.link_lengths.sum())
+
+
+def load_arm(name_or_path: str | Path, mode: str = "torque") -> ArmModel:
+    """Load, validate and compile an arm in `mode` (kinematic, position or torque)."""
+    if mode not in MODES:
+        raise ValueError(f"unknown actuator mode '{mode}': choose one of {', '.join(MODES)}")
+    path = resolve_model_path(name_or_path)
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except Exception as err:  # MuJoCo raises ValueError with its parser's message
+        raise ModelError(f"cannot parse MJCF file {path}: {err}") from err
+    joint_names = _validate(spec, path)
+    for actuator in list(spec.actuators):
+        # A user's file may bring its own actuators; the mode decides them here.
+        spec.delete(actuator)
+    if mode != "kinematic":
+        _add_actuators(spec, joint_names, mode)
+    try:
+        model = spec.compile()
+    except Exception as err:
+        raise ModelError(f"MuJoCo could not compile {path} in {mode} mode: {err}") from err
+    _check_chain(model, joint_names, path)
+    link_lengths = _measure_links(model, joint_names, path)
+    ranges = np.array(
+        [
+            model.jnt_range[model.joint(j).id] if model.jnt_limited[model.joint(j).id] else (-np.inf, np.inf)
+            for j in joint_names
+        ],
+        dtype=float,
+    )
+    return ArmModel(
+        name=path.stem,
+        path=path,
+        mode=mode,
+        model=model,
+        joint_names=tuple(joint_names),
+        link_lengths=link_lengths,
+        joint_ranges=ranges,
+    )
+
+
+def _validate(spec: mujoco.MjSpec, path: Path) -> list[str]:
+    expected = (
+        "an arm needs hinge joints about z in one chain from the base, a site named "
+        f"'{FINGER_SITE}' at the fingertip, and a mocap body named '{TARGET_BODY}' for the goal "
+        "(see assets/two_link.xml)"
+    )
+    joints = list(spec.joints)
+    if not joints:
+        raise ModelError(f"{path} has no joints: {expected}.")
+    for joint in joints:
+        if joint.type != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ModelError(
+                f"{path}: joint '{joint.name or '(unnamed)'}' is a {mujoco.mjtJoint(joint.type).name}, "
+                f"not a hinge: {expected}."
+            )
+        if not joint.name:
+            raise ModelError(f"{path}: every joint must be named; {expected}.")
+        axis = np.asarray(joint.axis, dtype=float)
+        if not np.allclose(axis / np.linalg.norm(axis), [0, 0, 1]):
+            raise ModelError(
+                f"{path}: joint '{joint.name}' turns about {axis.tolist()}, not z: the arm must be planar; "
+                f"set axis=\"0 0 1\"."
+            )
+    if spec.site(FINGER_SITE) is None:
+        raise ModelError(
+            f"{path} has no site named '{FINGER_SITE}': the task measures the fingertip there. "
+            f"Add <site name=\"{FINGER_SITE}\" pos=\"...\"/> at the tip of the last link."
+        )
+    target = spec.body(TARGET_BODY)
+    if target is None or not target.mocap:
+        found = "is not a mocap body" if target is not None else "is missing"
+        raise ModelError(
+            f"{path}: body '{TARGET_BODY}' {found}. Add <body name=\"{TARGET_BODY}\" mocap=\"true\"> "
+            f"to <worldbody> (or include assets/scene.xml): the goal is state, moved each episode."
+        )
+    return [j.name for j in joints]
+
+
+def _add_actuators(spec: mujoco.MjSpec, joint_names: list[str], mode: str) -> None:
+    default = spec.find_default("servo" if mode == "position" else "motor")
+    for name in joint_names:
+        joint = spec.joint(name)
+        actuator = spec.add_actuator(
+            default=default, name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT
+        )
+        if mode == "position":
+            if default is None:
+                actuator.set_to_position(kp=_FALLBACK_SERVO["kp"], dampratio=_FALLBACK_SERVO["dampratio"])
+                actuator.forcelimited = True
+                actuator.forcerange = _FALLBACK_SERVO["forcerange"]
+            # The set-point lives in ctrl; arm_mj.physics keeps it inside the joint range.
+            limited = joint.limited == mujoco.mjtLimited.mjLIMITED_TRUE or (
+                joint.limited == mujoco.mjtLimited.mjLIMITED_AUTO and joint.range[0] < joint.range[1]
+            )
+            actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE if limited else mujoco.mjtLimited.mjLIMITED_FALSE
+            if limited:
+                actuator.ctrlrange = joint.range
+        else:
+            if default is None:
+                actuator.set_to_motor()
+                actuator.gear[0] = _FALLBACK_MOTOR_GEAR
+            actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            actuator.ctrlrange = (-1.0, 1.0)
+
+
+def _check_chain(model: mujoco.MjModel, joint_names: list[str], path: Path) -> None:
+    bodies = [model.jnt_bodyid[model.joint(j).id] for j in joint_names]
+    for parent, child, name in zip(bodies, bodies[1:], joint_names[1:]):
+        if model.body_parentid[child] != parent:
+            raise ModelError(
+                f"{path}: joint '{name}' is not on a child of the previous joint's body: "
+                f"the arm must be one serial chain, one hinge per body, base to finger."
+            )
+
+
+def _measure_links(model: mujoco.MjModel, joint_names: list[str], path: Path) -> np.ndarray:
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    points = [data.xanchor[model.joint(j).id, :2] for j in joint_names]
+    points.append(data.site_xpos[model.site(FINGER_SITE).id, :2])
+    lengths = np.linalg.norm(np.diff(np.asarray(points), axis=0), axis=1)
+    if np.any(lengths <= 0):
+        raise ModelError(
+            f"{path}: two joints (or the last joint and the finger site) sit at the same point; "
+            f"each link needs a length."
+        )
+    return lengths

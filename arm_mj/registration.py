@@ -1,0 +1,36 @@
+"""Gymnasium ids for the bundled arms. Imports neither MuJoCo nor dm_control,
+so `import arm_mj` is cheap and leaves MUJOCO_GL to the entry points."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+ARMS = {"TwoLink": "two_link", "ThreeLink": "three_link"}
+MODE_NAMES = {"Kinematic": "kinematic", "Position": "position", "Torque": "torque"}
+
+
+def default_time_limit(n_joints: int) -> int:
+    """The seeds' episode length: 200 steps for 2 links, 300 for 3 (100 per link)."""
+    return 100 * n_joints
+
+
+def env_id(model: str, mode: str) -> str:
+    """('two_link', 'torque') -> 'arm_mj/TwoLinkTorque-v0'."""
+    arm = {v: k for k, v in ARMS.items()}[model]
+    name = {v: k for k, v in MODE_NAMES.items()}[mode]
+    return f"arm_mj/{arm}{name}-v0"
+
+
+def register_envs() -> None:
+    """Register 'arm_mj/<Arm><Mode>-v0' for every bundled arm and mode."""
+    for arm_name, model in ARMS.items():
+        n_joints = 2 if model == "two_link" else 3
+        for mode_name, mode in MODE_NAMES.items():
+            name = f"arm_mj/{arm_name}{mode_name}-v0"
+            if name not in gym.registry:
+                gym.register(
+                    id=name,
+                    entry_point="arm_mj.gym_env:ArmReachEnv",
+                    max_episode_steps=default_time_limit(n_joints),
+                    kwargs={"model": model, "mode": mode},
+                )

@@ -1,0 +1,255 @@
+"""The reach task, in dm_control's three verbs: initialise an episode, observe,
+reward. The only copy of the seeds' observation, reward and hold rule; the
+dm_env and Gymnasium environments both call it."""
+
+from __future__ import annotations
+
+import collections
+
+import mujoco
+import numpy as np
+from dm_control.suite import base
+from dm_control.utils import rewards
+from dm_env import specs
+
+from arm_mj.kinematic import forward_kinematics
+from arm_mj.models import ArmModel
+from arm_mj.physics import ArmPhysics
+
+GOAL_MODES = ("random", "fixed", "square", "moving")
+REWARD_TYPES = ("seeds", "tolerance")
+MAX_JOINT_SPEED = 20.0
+"""rad/s: observed joint velocities saturate here, as a real encoder's rate estimate does,
+so the observation has finite bounds (the arms move at a few rad/s)"""
+SEED_GOAL = (-0.1, -0.1)
+"""the tutorial's goal, (100, 100) px with the base at (200, 200) px, in metres"""
+
+
+def reachable_annulus(arm: ArmModel, samples: int = 20000) -> tuple[float, float]:
+    """(r_min, r_max): the finger's reachable distances from the base.
+
+    Joint limits leave a hole around the base (a 2-link arm whose elbow stops
+    short of folding cannot touch its own shoulder). Measured on a fixed sample
+    of poses, so the same arm always gives the same annulus.
+    """
+    ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
+    angles = np.random.RandomState(0).uniform(ranges[:, 0], ranges[:, 1], size=(samples, arm.n_joints))
+    radii = np.linalg.norm(forward_kinematics(angles, arm.link_lengths)[:, -1], axis=-1)
+    return float(radii.min()), arm.reach
+
+
+class ReachTask(base.Task):
+    """Move the finger into the goal square and hold it there.
+
+    Observation (4n + 1 values, the seeds' layout): the n joint points after the
+    base / R, the n vectors goal - point / 2R, the on-goal flag; joint
+    velocities (rad/s) are appended when `velocities` is true (the default for
+    the dynamic modes).
+    Reward ('seeds'): -|goal - finger| / 2R, plus 1 on each step the finger is
+    strictly inside the goal square. ('tolerance'): dm_control's
+    `rewards.tolerance` of the distance, 1 inside the square's half side,
+    falling off as a Gaussian over a margin of R.
+    Termination: after `hold_steps` + 1 consecutive on-goal steps (the seeds'
+    `on_goal > 50`); the counter restarts the step the finger leaves.
+    The goal mode 'moving' never terminates: the goal circles the base at
+    `goal_speed` m/s and `info()['tracking_error']` reports the distance.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        goal_mode: str = "random",
+        goal=SEED_GOAL,
+        goal_speed: float = 0.05,
+        hold_steps: int = 50,
+        reward: str = "seeds",
+        velocities: bool | None = None,
+        goal_size: float = 0.04,
+        random=None,
+    ):
+        if goal_mode not in GOAL_MODES:
+            raise ValueError(f"unknown goal_mode '{goal_mode}': choose one of {', '.join(GOAL_MODES)}")
+        if reward not in REWARD_TYPES:
+            raise ValueError(f"unknown reward '{reward}': choose one of {', '.join(REWARD_TYPES)}")
+        if hold_steps < 0:
+            raise ValueError(f"hold_steps must be >= 0, got {hold_steps}")
+        super().__init__(random=random)
+        self.arm = arm
+        self.goal_mode = goal_mode
+        self.fixed_goal = np.asarray(goal, dtype=float).reshape(2)
+        if goal_mode == "fixed" and np.abs(self.fixed_goal).max() > arm.reach:
+            raise ValueError(
+                f"fixed goal {self.fixed_goal.tolist()} lies outside the square of side 2R around the base "
+                f"(R = {arm.reach:.3f} m): place it within +-{arm.reach:.3f} m on each axis"
+            )
+        self.goal_speed = float(goal_speed)
+        self.hold_steps = int(hold_steps)
+        self.reward_type = reward
+        self.velocities = arm.mode != "kinematic" if velocities is None else bool(velocities)
+        self.half_size = goal_size / 2
+        self.n = arm.n_joints
+        self.reach = arm.reach
+        self.r_min, self.r_max = reachable_annulus(arm)
+        self._ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
+        self.obs_size = 4 * self.n + 1 + (self.n if self.velocities else 0)
+        self._obs = np.zeros(self.obs_size)
+        self._circle = (0.0, 0.0, 0.0, 1.0)  # moving goal: radius, phase, angular speed, direction
+        self._reset_status()
+
+    # --- episode --------------------------------------------------------------------------
+
+    def initialize_episode(self, physics: ArmPhysics) -> None:
+        physics.diverged = False
+        physics.set_joint_angles(self.random.uniform(self._ranges[:, 0], self._ranges[:, 1]))
+        physics.set_target(self._sample_goal(physics))
+        self.start_from_current(physics)
+
+    def start_from_current(self, physics: ArmPhysics) -> None:
+        """Start the episode's bookkeeping from the pose and goal now in `physics`."""
+        mujoco.mj_kinematics(physics.model.ptr, physics.data.ptr)
+        self._reset_status()
+        self._measure(physics)
+
+    def sample_goal(self) -> np.ndarray:
+        """A goal drawn as this task's goal mode draws one (moving: the start of its path)."""
+        if self.goal_mode == "fixed":
+            return self.fixed_goal.copy()
+        if self.goal_mode == "square":
+            return self.random.uniform(-self.reach, self.reach, size=2)
+        # Area-uniform over the reachable annulus: r^2 uniform between r_min^2 and R^2.
+        radius = np.sqrt(self.random.uniform(self.r_min**2, self.r_max**2))
+        angle = self.random.uniform(-np.pi, np.pi)
+        return radius * np.array([np.cos(angle), np.sin(angle)])
+
+    def _sample_goal(self, physics: ArmPhysics) -> np.ndarray:
+        if self.goal_mode != "moving":
+            return self.sample_goal()
+        # A circle about the base, kept off the reach limits so the whole path is reachable.
+        radius = self.random.uniform(max(self.r_min, 0.3 * self.reach) + self.half_size, 0.9 * self.reach)
+        phase = self.random.uniform(-np.pi, np.pi)
+        direction = 1.0 if self.random.uniform() < 0.5 else -1.0
+        self._circle = (radius, phase, self.goal_speed / radius, direction)
+        return self._moving_goal(physics.data.time)
+
+    def _moving_goal(self, t: float) -> np.ndarray:
+        radius, phase, omega, direction = self._circle
+        angle = phase + direction * omega * t
+        return radius * np.array([np.cos(angle), np.sin(angle)])
+
+    # --- step -----------------------------------------------------------------------------
+
+    def before_step(self, action, physics: ArmPhysics) -> None:
+        action = np.asarray(action, dtype=float)
+        if action.shape != (self.n,):
+            raise ValueError(f"action has shape {action.shape}, expected ({self.n},): one value per joint")
+        if not np.isfinite(action).all():
+            raise ValueError(
+                f"action {action.tolist()} contains NaN or infinity: the agent produced an invalid "
+                f"command; check its network outputs (actions must be finite, in [-1, 1])"
+            )
+        # Out-of-range actions are clipped to [-1, 1], as the seeds do.
+        physics.set_action(np.clip(action, -1.0, 1.0))
+
+    def after_step(self, physics: ArmPhysics) -> None:
+        if self.goal_mode == "moving":
+            physics.set_target(self._moving_goal(physics.data.time))
+        self._measure(physics)
+        self.hold = self.hold + 1 if self.on_goal else 0
+        self.steps += 1
+
+    def _reset_status(self) -> None:
+        self.hold = 0
+        self.steps = 0
+        self.on_goal = False
+        self.distance = 0.0
+
+    def _measure(self, physics: ArmPhysics) -> None:
+        points = physics.joint_points()
+        goal = physics.target()
+        offset = goal - points[-1]
+        self.on_goal = bool(abs(offset[0]) < self.half_size and abs(offset[1]) < self.half_size)
+        self.distance = float(np.hypot(offset[0], offset[1]))
+        n2 = 2 * self.n
+        obs = self._obs
+        obs[:n2] = points.ravel() / self.reach
+        obs[n2 : 2 * n2] = (goal - points).ravel() / (2 * self.reach)
+        obs[2 * n2] = 1.0 if self.on_goal else 0.0
+        if self.velocities:
+            np.clip(physics.joint_velocities(), -MAX_JOINT_SPEED, MAX_JOINT_SPEED, out=obs[2 * n2 + 1 :])
+
+    # --- observation, reward, termination ---------------------------------------------------
+
+    def flat_observation(self, physics: ArmPhysics) -> np.ndarray:
+        """The observation as one vector, in the seeds' layout (velocities last)."""
+        return self._obs.copy()
+
+    def get_observation(self, physics: ArmPhysics) -> collections.OrderedDict:
+        obs = self.flat_observation(physics)
+        n2 = 2 * self.n
+        parts = collections.OrderedDict(
+            points=obs[:n2], to_goal=obs[n2 : 2 * n2], on_goal=obs[2 * n2 : 2 * n2 + 1]
+        )
+        if self.velocities:
+            parts["velocity"] = obs[2 * n2 + 1 :]
+        return parts
+
+    def observation_spec(self, physics: ArmPhysics) -> collections.OrderedDict:
+        n2 = 2 * self.n
+        parts = collections.OrderedDict(
+            points=specs.Array((n2,), np.float64, "points"),
+            to_goal=specs.Array((n2,), np.float64, "to_goal"),
+            on_goal=specs.Array((1,), np.float64, "on_goal"),
+        )
+        if self.velocities:
+            parts["velocity"] = specs.Array((self.n,), np.float64, "velocity")
+        return parts
+
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the flat observation: points and vectors are normalised into [-1, 1]."""
+        low = -np.ones(self.obs_size)
+        low[4 * self.n] = 0.0
+        high = np.ones(self.obs_size)
+        low[4 * self.n + 1 :] = -MAX_JOINT_SPEED
+        high[4 * self.n + 1 :] = MAX_JOINT_SPEED
+        return low, high
+
+    def action_spec(self, physics: ArmPhysics) -> specs.BoundedArray:
+        return specs.BoundedArray((self.n,), np.float64, -1.0, 1.0, name="action")
+
+    def reward_terms(self) -> dict[str, float]:
+        """The reward's terms for the current step; `get_reward` is exactly their sum."""
+        if self.reward_type == "tolerance":
+            value = rewards.tolerance(self.distance, bounds=(0.0, self.half_size), margin=self.reach)
+            return {"reward_tolerance": float(value)}
+        return {
+            "reward_distance": -self.distance / (2 * self.reach),
+            "reward_on_goal": 1.0 if self.on_goal else 0.0,
+        }
+
+    def get_reward(self, physics: ArmPhysics) -> float:
+        return float(sum(self.reward_terms().values()))
+
+    @property
+    def succeeded(self) -> bool:
+        """The hold rule is met: more than `hold_steps` consecutive on-goal steps."""
+        return self.goal_mode != "moving" and self.hold > self.hold_steps
+
+    def get_termination(self, physics: ArmPhysics):
+        if physics.diverged:
+            return 1.0  # the episode ends, but not because of anything the agent did
+        if self.succeeded:
+            return 0.0
+        return None
+
+    def info(self, physics: ArmPhysics) -> dict:
+        info = {
+            "distance": self.distance,
+            "on_goal": self.on_goal,
+            "hold": self.hold,
+            "is_success": self.succeeded,
+            "diverged": physics.diverged,
+            **self.reward_terms(),
+        }
+        if self.goal_mode == "moving":
+            info["tracking_error"] = self.distance
+        return info
