@@ -20,8 +20,8 @@ TARGET_BODY = "target"
 
 # Used when a user's own model has no `servo` / `motor` default class; the same
 # numbers as assets/common.xml.
-_FALLBACK_SERVO = dict(kp=5.0, dampratio=1.0, forcerange=(-1.0, 1.0))
-_FALLBACK_MOTOR_GEAR = 0.15
+_FALLBACK_SERVO = dict(kp=20.0, dampratio=1.0, forcerange=(-1.0, 1.0))
+_FALLBACK_MOTOR_GEAR = 0.3
 
 
 class ModelError(ValueError):

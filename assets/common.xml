@@ -26,7 +26,7 @@
       <!-- Planar arm: every joint a hinge about the vertical axis. Damping and
            armature (reflected rotor inertia) dominate the tiny link inertia, so a
            zero command stops a joint within ~0.02 s, well inside a control step. -->
-      <joint type="hinge" axis="0 0 1" damping="0.1" armature="0.002"/>
+      <joint type="hinge" axis="0 0 1" damping="0.2" armature="0.001"/>
       <!-- No contacts: the seeds' arm passes through itself, and so does ours. -->
       <geom contype="0" conaffinity="0" density="1000"/>
       <default class="link">
@@ -49,10 +49,10 @@
       <!-- Actuators: arm_mj.models adds one per joint at load time, in the mode
            asked for, taking these classes' numbers. -->
       <default class="servo">
-        <position kp="5" dampratio="1" forcerange="-1 1"/>
+        <position kp="20" dampratio="1" forcerange="-1 1"/>
       </default>
       <default class="motor">
-        <motor gear="0.15" ctrlrange="-1 1"/>
+        <motor gear="0.3" ctrlrange="-1 1"/>
       </default>
     </default>
   </default>
