@@ -1,0 +1,414 @@
+"""Tests for the environment-agnostic DDPG in agents/ (no arm_mj imports)."""
+import copy
+import io
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from agents import (DDPG, DDPGConfig, GaussianNoise, OrnsteinUhlenbeckNoise,
+                    ReplayBuffer, make_noise)
+
+OBS_DIM, ACT_DIM = 3, 2
+LOW, HIGH = np.array([-1.0, -2.0], np.float32), np.array([1.0, 0.5], np.float32)
+SMALL = dict(actor_hidden=(32, 16), critic_hidden=(32, 16), batch_size=16, buffer_size=1000)
+
+
+def make_agent(seed=0, **overrides):
+    cfg = DDPGConfig(**{**SMALL, **overrides})
+    return DDPG(OBS_DIM, LOW, HIGH, cfg, device="cpu", seed=seed)
+
+
+def random_batch(n=16, seed=123):
+    rng = np.random.default_rng(seed)
+    return {
+        "obs": rng.standard_normal((n, OBS_DIM)).astype(np.float32),
+        "actions": rng.uniform(LOW, HIGH, (n, ACT_DIM)).astype(np.float32),
+        "rewards": rng.standard_normal(n).astype(np.float32),
+        "next_obs": rng.standard_normal((n, OBS_DIM)).astype(np.float32),
+        "terminated": rng.random(n) < 0.2,
+        "truncated": rng.random(n) < 0.2,
+    }
+
+
+def roundtrip(state):
+    f = io.BytesIO()
+    torch.save(state, f)
+    f.seek(0)
+    return torch.load(f, weights_only=True)
+
+
+# ------------------------------------------------------------------ config
+def test_config_dict_roundtrip_and_unknown_keys():
+    cfg = DDPGConfig(gamma=0.9, actor_hidden=[8, 4], noise="ou")
+    assert cfg.actor_hidden == (8, 4)
+    assert DDPGConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="bogus"):
+        DDPGConfig.from_dict({"gamma": 0.9, "bogus": 1})
+    with pytest.raises(ValueError):
+        DDPGConfig(noise="pink")
+
+
+def test_config_help_covers_every_field():
+    helps = DDPGConfig.field_help()
+    names = list(DDPGConfig().to_dict())
+    assert list(helps) == names
+    assert all(helps[n] for n in names)
+    assert "target smoothing" in helps["tau"]
+    text = DDPGConfig().describe()
+    assert len(text.splitlines()) == len(names)
+    assert "tau = 0.005" in text and "# target smoothing" in text
+
+
+# ---------------------------------------------------------------- networks
+def test_actor_respects_bounds_and_uses_buffers():
+    agent = make_agent()
+    names = dict(agent.actor.named_buffers())
+    assert {"action_scale", "action_bias"} <= set(names)
+    assert "action_scale" not in dict(agent.actor.named_parameters())
+    out = agent.actor(1e3 * torch.randn(256, OBS_DIM))
+    assert torch.all(out >= torch.from_numpy(LOW) - 1e-6)
+    assert torch.all(out <= torch.from_numpy(HIGH) + 1e-6)
+    final = agent.critic.net[-1]
+    assert final.weight.abs().max() <= 3e-3 and final.out_features == 1
+    assert agent.critic.net[0].in_features == OBS_DIM + ACT_DIM
+
+
+@pytest.mark.parametrize("norm", ["layer", "batch"])
+def test_norm_variants_update_and_act(norm):
+    agent = make_agent(norm=norm)
+    for _ in range(3):
+        info = agent.update(random_batch())
+    assert all(np.isfinite(v) for v in info.values())
+    assert agent.act(np.zeros(OBS_DIM, np.float32), explore=False).shape == (ACT_DIM,)
+
+
+# -------------------------------------------------------------------- DDPG
+def test_soft_update_formula():
+    agent = make_agent()
+    agent.update(random_batch())  # make online and target differ
+    online = [p.detach().clone() for p in (*agent.actor.parameters(), *agent.critic.parameters())]
+    old = [p.detach().clone() for p in (*agent.actor_target.parameters(),
+                                         *agent.critic_target_net.parameters())]
+    assert any(not torch.equal(o, t) for o, t in zip(online, old))
+    agent.soft_update(0.1)
+    new = list(agent.actor_target.parameters()) + list(agent.critic_target_net.parameters())
+    for o, t_old, t_new in zip(online, old, new):
+        assert torch.allclose(t_new, 0.9 * t_old + 0.1 * o, rtol=0, atol=1e-7)
+    # online networks must not move
+    for o, p in zip(online, (*agent.actor.parameters(), *agent.critic.parameters())):
+        assert torch.equal(o, p)
+
+
+def test_update_moves_targets_by_tau():
+    agent = make_agent(tau=0.0)
+    before = copy.deepcopy(agent.critic_target_net.state_dict())
+    agent.update(random_batch())
+    for k, v in agent.critic_target_net.state_dict().items():
+        assert torch.equal(v, before[k])
+    agent = make_agent(tau=1.0)  # full copy: targets must equal the updated online nets
+    agent.update(random_batch())
+    for online, target in ((agent.actor, agent.actor_target), (agent.critic, agent.critic_target_net)):
+        for p, q in zip(online.parameters(), target.parameters()):
+            assert torch.equal(p, q)
+
+
+def test_critic_target_terminated_vs_truncated():
+    agent = make_agent(gamma=0.9)
+    batch = random_batch(4)
+    batch["rewards"] = np.array([1.0, -2.0, 0.5, 3.0], np.float32)
+    batch["terminated"] = np.array([1, 0, 0, 1], bool)
+    batch["truncated"] = np.array([0, 1, 0, 1], bool)
+    # make Q' clearly nonzero so bootstrapping is visible
+    with torch.no_grad():
+        agent.critic_target_net.net[-1].bias.fill_(5.0)
+    y = agent.critic_target(batch)
+    with torch.no_grad():
+        s2 = torch.from_numpy(batch["next_obs"])
+        q_next = agent.critic_target_net(s2, agent.actor_target(s2)).view(-1)
+    assert q_next.abs().min() > 1.0
+    r = torch.from_numpy(batch["rewards"])
+    assert y[0] == r[0] and y[3] == r[3]  # terminated (also when truncated): exactly r
+    assert torch.allclose(y[1], r[1] + 0.9 * q_next[1])  # truncated only: bootstraps
+    assert torch.allclose(y[2], r[2] + 0.9 * q_next[2])
+
+
+def test_update_returns_losses_and_actor_loss_is_minus_q():
+    agent = make_agent()
+    batch = random_batch()
+    with torch.no_grad():
+        s = torch.from_numpy(batch["obs"])
+        expected_actor = -agent.critic(s, agent.actor(s)).mean().item()
+        q = agent.critic(s, torch.from_numpy(batch["actions"])).view(-1)
+        expected_critic = ((q - agent.critic_target(batch)) ** 2).mean().item()
+    info = agent.update(batch)
+    assert set(info) == {"critic_loss", "actor_loss", "q_mean"}
+    assert info["critic_loss"] == pytest.approx(expected_critic, rel=1e-5)
+    # actor loss is computed after the critic step, so only close, not equal
+    assert info["actor_loss"] == pytest.approx(expected_actor, abs=0.05)
+    assert info["q_mean"] == pytest.approx(q.mean().item(), rel=1e-5, abs=1e-7)
+
+
+def test_policy_delay_skips_actor_updates():
+    agent = make_agent(policy_delay=3)
+    batch = random_batch()
+    actor0 = [p.detach().clone() for p in agent.actor.parameters()]
+    agent.update(batch)  # update 0: actor steps
+    actor1 = [p.detach().clone() for p in agent.actor.parameters()]
+    assert any(not torch.equal(a, b) for a, b in zip(actor0, actor1))
+    agent.update(batch)
+    agent.update(batch)  # updates 1, 2: actor frozen
+    assert all(torch.equal(a, b) for a, b in zip(actor1, agent.actor.parameters()))
+    agent.update(batch)  # update 3: steps again
+    assert any(not torch.equal(a, b) for a, b in zip(actor1, agent.actor.parameters()))
+
+
+def _losses(seed, n=20):
+    agent = make_agent(seed=seed)
+    buf = ReplayBuffer(200, OBS_DIM, ACT_DIM, seed=7)
+    data = random_batch(200, seed=99)
+    for i in range(200):
+        buf.add(*(data[k][i] for k in ("obs", "actions", "rewards", "next_obs",
+                                       "terminated", "truncated")))
+    out = []
+    for _ in range(n):
+        info = agent.update(buf.sample(16))
+        out.append((info["critic_loss"], info["actor_loss"]))
+    return out
+
+
+def test_same_seed_same_losses_different_seed_different():
+    torch.manual_seed(1)
+    a = _losses(seed=0)
+    torch.manual_seed(2)  # the global torch RNG must not matter
+    b = _losses(seed=0)
+    c = _losses(seed=1)
+    assert a == b
+    assert a != c
+
+
+def test_constructor_leaves_global_torch_rng_alone():
+    torch.manual_seed(5)
+    expected = torch.rand(3)
+    torch.manual_seed(5)
+    make_agent(seed=0)
+    assert torch.equal(torch.rand(3), expected)
+
+
+def test_act_bounds_noise_and_random_action():
+    agent = make_agent(noise_sigma=5.0)  # huge noise: clipping must hold
+    obs = np.zeros(OBS_DIM, np.float32)
+    greedy = agent.act(obs, explore=False)
+    assert greedy.shape == (ACT_DIM,) and greedy.dtype == np.float32
+    np.testing.assert_array_equal(greedy, agent.act(obs, explore=False))
+    noisy = np.stack([agent.act(obs, explore=True) for _ in range(200)])
+    assert np.all(noisy >= LOW) and np.all(noisy <= HIGH)
+    assert noisy.std(axis=0).min() > 0.1
+    rand = np.stack([agent.random_action() for _ in range(500)])
+    assert np.all(rand >= LOW) and np.all(rand <= HIGH)
+    np.testing.assert_allclose(rand.mean(axis=0), (LOW + HIGH) / 2, atol=0.15)
+    a2 = make_agent()
+    np.testing.assert_array_equal(make_agent().random_action(), a2.random_action())
+
+
+def test_checkpoint_roundtrip_weights_only():
+    agent = make_agent(noise="ou")
+    for _ in range(5):
+        agent.update(random_batch())
+    obs = np.ones(OBS_DIM, np.float32)
+    agent.act(obs, explore=True)  # advance noise state
+    state = roundtrip(agent.state_dict())
+
+    restored = make_agent(seed=42, noise="ou")  # different seed: everything must come from state
+    restored.load_state_dict(state)
+    assert restored.num_updates == agent.num_updates == 5
+    for _ in range(3):
+        np.testing.assert_array_equal(agent.act(obs, explore=False), restored.act(obs, explore=False))
+        np.testing.assert_array_equal(agent.act(obs, explore=True), restored.act(obs, explore=True))
+        np.testing.assert_array_equal(agent.random_action(), restored.random_action())
+    # optimiser state restored too: the next update gives identical losses
+    batch = random_batch(seed=5)
+    assert agent.update(batch) == restored.update(batch)
+    np.testing.assert_array_equal(agent.act(obs, explore=False), restored.act(obs, explore=False))
+
+
+# ------------------------------------------------------------------ buffer
+def _fill(buf, n, start=0):
+    for i in range(start, start + n):
+        buf.add(np.full(OBS_DIM, i), np.full(ACT_DIM, i), float(i), np.full(OBS_DIM, i + 0.5),
+                i % 3 == 0, i % 5 == 0)
+
+
+def test_buffer_wraparound_and_separate_flags():
+    buf = ReplayBuffer(10, OBS_DIM, ACT_DIM, seed=0)
+    _fill(buf, 4)
+    assert len(buf) == 4 and buf.pos == 4
+    _fill(buf, 9, start=4)  # 13 transitions into 10 slots
+    assert len(buf) == 10 and buf.pos == 3
+    # slots 0..2 were overwritten by transitions 10..12
+    np.testing.assert_array_equal(buf.rewards, [10, 11, 12, 3, 4, 5, 6, 7, 8, 9])
+    np.testing.assert_array_equal(buf.terminated, [r % 3 == 0 for r in buf.rewards])
+    np.testing.assert_array_equal(buf.truncated, [r % 5 == 0 for r in buf.rewards])
+    assert buf.terminated.dtype == bool and buf.truncated.dtype == bool
+    assert buf.obs.dtype == np.float32 and buf.rewards.dtype == np.float32
+    batch = buf.sample(64)
+    assert batch["obs"].shape == (64, OBS_DIM) and batch["actions"].shape == (64, ACT_DIM)
+    np.testing.assert_array_equal(batch["obs"][:, 0], batch["rewards"])  # rows stay aligned
+    np.testing.assert_array_equal(batch["next_obs"][:, 0], batch["rewards"] + 0.5)
+    np.testing.assert_array_equal(batch["terminated"], batch["rewards"] % 3 == 0)
+    np.testing.assert_array_equal(batch["truncated"], batch["rewards"] % 5 == 0)
+
+
+def test_buffer_sampling_seeded_and_independent_of_global_rng():
+    a, b = ReplayBuffer(50, OBS_DIM, ACT_DIM, seed=3), ReplayBuffer(50, OBS_DIM, ACT_DIM, seed=3)
+    _fill(a, 30)
+    _fill(b, 30)
+    np.random.seed(0)
+    sa = a.sample(8)
+    np.random.seed(1)
+    sb = b.sample(8)
+    for k in sa:
+        np.testing.assert_array_equal(sa[k], sb[k])
+    c = ReplayBuffer(50, OBS_DIM, ACT_DIM, seed=4)
+    _fill(c, 30)
+    assert not np.array_equal(c.sample(8)["rewards"], a.sample(8)["rewards"])
+
+
+def test_buffer_state_dict_roundtrip():
+    buf = ReplayBuffer(20, OBS_DIM, ACT_DIM, seed=11)
+    _fill(buf, 13)
+    buf.sample(5)
+    state = roundtrip(buf.state_dict())
+    assert state["rewards"].shape[0] == 13  # only the filled part is stored
+    new = ReplayBuffer(20, OBS_DIM, ACT_DIM, seed=999)
+    new.load_state_dict(state)
+    assert len(new) == 13 and new.pos == buf.pos
+    for _ in range(3):
+        s1, s2 = buf.sample(7), new.sample(7)
+        for k in s1:
+            np.testing.assert_array_equal(s1[k], s2[k])
+    _fill(buf, 10, start=13)  # wrap-around continues at the same position
+    _fill(new, 10, start=13)
+    np.testing.assert_array_equal(buf.rewards, new.rewards)
+
+
+# ------------------------------------------------------------------- noise
+def test_ou_reset_zeroes_state_and_is_correlated():
+    ou = OrnsteinUhlenbeckNoise(4, sigma=0.3, theta=0.15, seed=0)
+    xs = np.stack([ou() for _ in range(500)])
+    assert np.abs(ou.state).sum() > 0
+    lag1 = np.mean([np.corrcoef(xs[:-1, i], xs[1:, i])[0, 1] for i in range(4)])
+    assert lag1 > 0.7  # OU is temporally correlated, unlike Gaussian noise
+    ou.reset()
+    np.testing.assert_array_equal(ou.state, np.zeros(4))
+
+
+@pytest.mark.parametrize("cls", [GaussianNoise, OrnsteinUhlenbeckNoise])
+def test_noise_decay_and_reproducibility(cls):
+    n = cls(3, sigma=0.4, seed=1, decay_steps=100, sigma_final=0.1)
+    assert n.sigma == pytest.approx(0.4)
+    for _ in range(50):
+        n()
+    assert n.sigma == pytest.approx(0.25)
+    for _ in range(200):
+        n()
+    assert n.sigma == pytest.approx(0.1)
+    no_decay = cls(3, sigma=0.4, seed=1)
+    for _ in range(50):
+        no_decay()
+    assert no_decay.sigma == pytest.approx(0.4)
+
+    a, b = cls(3, sigma=0.2, seed=5), cls(3, sigma=0.2, seed=5)
+    np.testing.assert_array_equal(np.stack([a() for _ in range(10)]),
+                                  np.stack([b() for _ in range(10)]))
+    assert not np.array_equal(cls(3, sigma=0.2, seed=6)(), cls(3, sigma=0.2, seed=5)())
+    state = roundtrip(a.state_dict())
+    c = cls(3, sigma=0.2, seed=123)
+    c.load_state_dict(state)
+    np.testing.assert_array_equal(np.stack([a() for _ in range(5)]),
+                                  np.stack([c() for _ in range(5)]))
+
+
+def test_gaussian_noise_scale():
+    g = GaussianNoise(2, sigma=0.3, seed=0)
+    xs = np.stack([g() for _ in range(5000)])
+    np.testing.assert_allclose(xs.std(axis=0), 0.3, rtol=0.05)
+
+
+def test_make_noise_factory():
+    assert isinstance(make_noise(DDPGConfig(noise="gaussian"), 2, 0), GaussianNoise)
+    ou = make_noise(DDPGConfig(noise="ou", ou_theta=0.3), 2, 0)
+    assert isinstance(ou, OrnsteinUhlenbeckNoise) and ou.theta == 0.3
+    zero = make_noise(DDPGConfig(noise="none"), 2, 0)
+    zero.reset()
+    np.testing.assert_array_equal(zero(), np.zeros(2))
+    assert zero.sigma == 0.0
+    zero.load_state_dict(roundtrip(zero.state_dict()))
+
+
+# ---------------------------------------------------------------- learning
+class Reach1D(gym.Env):
+    """x += 0.1 * a towards a random goal g; reward -|x - g|; 30 steps, time limit only."""
+
+    def __init__(self):
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x, self.g = self.np_random.uniform(-1, 1, 2)
+        self.t = 0
+        return self._obs(), {}
+
+    def _obs(self):
+        return np.array([self.x, self.g], np.float32)
+
+    def step(self, action):
+        self.x = float(np.clip(self.x + 0.1 * np.clip(action[0], -1, 1), -1, 1))
+        self.t += 1
+        return self._obs(), -abs(self.x - self.g), False, self.t >= 30, {}
+
+
+def train_reach(steps=3000, seed=0):
+    env = Reach1D()
+    obs_dim = env.observation_space.shape[0]
+    act_dim = env.action_space.shape[0]
+    cfg = DDPGConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=64,
+                     learning_starts=500, tau=0.01, gamma=0.9, buffer_size=steps)
+    agent = DDPG(obs_dim, env.action_space.low, env.action_space.high, cfg, device="cpu", seed=seed)
+    buf = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim, seed=seed)
+    obs, _ = env.reset(seed=seed)
+    agent.reset_noise()
+    for t in range(steps):
+        action = agent.random_action() if t < cfg.learning_starts else agent.act(obs, explore=True)
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        buf.add(obs, action, reward, next_obs, terminated, truncated)
+        obs = next_obs
+        if terminated or truncated:
+            obs, _ = env.reset()
+            agent.reset_noise()
+        if t >= cfg.learning_starts:
+            for _ in range(cfg.updates_per_step):
+                agent.update(buf.sample(cfg.batch_size))
+    return agent
+
+
+def final_distance(agent, episodes=20):
+    env = Reach1D()
+    dists = []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=10_000 + ep)
+        for _ in range(30):
+            obs, *_ = env.step(agent.act(obs, explore=False))
+        dists.append(abs(obs[0] - obs[1]))
+    return float(np.mean(dists))
+
+
+def test_learns_1d_reach():
+    # Measured: trained ~0.003; untrained ~0.5; actor step disabled ~0.52;
+    # critic target sign-flipped ~1.27; actor maximising +Q ~1.3.
+    untrained = DDPG(2, [-1.0], [1.0], DDPGConfig(actor_hidden=(64, 64), critic_hidden=(64, 64)),
+                     device="cpu", seed=0)
+    assert final_distance(untrained) > 0.3
+    assert final_distance(train_reach()) < 0.1
