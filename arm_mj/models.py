@@ -104,6 +104,7 @@ def load_arm(name_or_path: str | Path, mode: str = "torque") -> ArmModel:
         spec.delete(actuator)
     if mode != "kinematic":
         _add_actuators(spec, joint_names, mode)
+    _add_sensors(spec, joint_names)
     try:
         model = spec.compile()
     except Exception as err:
@@ -191,6 +192,28 @@ def _add_actuators(spec: mujoco.MjSpec, joint_names: list[str], mode: str) -> No
                 actuator.gear[0] = _FALLBACK_MOTOR_GEAR
             actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             actuator.ctrlrange = (-1.0, 1.0)
+
+
+SENSOR_PREFIX = "arm_mj_"
+
+
+def _add_sensors(spec: mujoco.MjSpec, joint_names: list[str]) -> None:
+    """Position sensors at each joint after the base, the finger and the goal, then joint
+    velocity sensors, appended last so they sit together at the end of sensordata.
+
+    The task then reads one contiguous slice of sensordata per step instead of
+    gathering from several MjData arrays (see ArmPhysics.sensed_positions).
+    """
+    framepos, jointvel = mujoco.mjtSensor.mjSENS_FRAMEPOS, mujoco.mjtSensor.mjSENS_JOINTVEL
+    for name in joint_names[1:]:
+        joint = spec.joint(name)
+        anchor = f"{SENSOR_PREFIX}{name}_anchor"
+        joint.parent.add_site(name=anchor, pos=joint.pos, size=[0.001, 0, 0], group=5)
+        spec.add_sensor(name=anchor, type=framepos, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=anchor)
+    spec.add_sensor(name=f"{SENSOR_PREFIX}finger", type=framepos, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=FINGER_SITE)
+    spec.add_sensor(name=f"{SENSOR_PREFIX}target", type=framepos, objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=TARGET_BODY)
+    for name in joint_names:
+        spec.add_sensor(name=f"{SENSOR_PREFIX}{name}_velocity", type=jointvel, objtype=mujoco.mjtObj.mjOBJ_JOINT, objname=name)
 
 
 def _check_chain(model: mujoco.MjModel, joint_names: list[str], path: Path) -> None:

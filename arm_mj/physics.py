@@ -10,9 +10,8 @@ import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper
-from dm_control.rl import control
 
-from arm_mj.models import FINGER_SITE, TARGET_BODY, ArmModel
+from arm_mj.models import FINGER_SITE, SENSOR_PREFIX, TARGET_BODY, ArmModel
 
 
 class DivergenceWarning(RuntimeWarning):
@@ -49,7 +48,18 @@ class ArmPhysics(dm_mujoco.Physics):
         self.control_dt = control_dt
         m = self.model.ptr
         self._m = m
-        self._d = self.data.ptr
+        d = self._d = self.data.ptr
+        # Views into MjData's memory, resolved once: the step reads them without lookups.
+        self._xanchor, self._site_xpos, self._mocap_pos = d.xanchor, d.site_xpos, d.mocap_pos
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._warning_counts = d.warning.number
+        first = m.sensor(f"{SENSOR_PREFIX}{arm.joint_names[1]}_anchor" if arm.n_joints > 1 else f"{SENSOR_PREFIX}finger")
+        start, n = m.sensor_adr[first.id], arm.n_joints
+        self.sensed_positions = d.sensordata[start : start + 3 * (n + 1)]
+        """view: xyz of each joint after the base, the finger, then the goal (world frame)"""
+        self.sensed_velocities = d.sensordata[start + 3 * (n + 1) : start + 3 * (n + 1) + n]
+        """view: joint velocities, base to finger"""
+        self._warnings_seen = self._warning_counts.copy()
         joint_ids = [m.joint(name).id for name in arm.joint_names]
         self._qpos_adr = np.array([m.jnt_qposadr[j] for j in joint_ids])
         self._dof_adr = np.array([m.jnt_dofadr[j] for j in joint_ids])
@@ -60,6 +70,7 @@ class ArmPhysics(dm_mujoco.Physics):
         self._low = arm.joint_ranges[:, 0].copy()
         self._high = arm.joint_ranges[:, 1].copy()
         self._unlimited = np.isinf(self._high)
+        self._any_unlimited = bool(self._unlimited.any())
         self._n = arm.n_joints
         self._command = np.zeros(self._n)
         self._points = np.empty((self._n, 2))
@@ -70,35 +81,38 @@ class ArmPhysics(dm_mujoco.Physics):
     # --- named state, in the task's words -------------------------------------------------
 
     def joint_angles(self) -> np.ndarray:
-        return self._d.qpos[self._qpos_adr]
+        return self._qpos[self._qpos_adr]
 
     def joint_velocities(self) -> np.ndarray:
-        return self._d.qvel[self._dof_adr]
+        return self._qvel[self._dof_adr]
+
+    def fill_joint_points(self, out: np.ndarray) -> np.ndarray:
+        """Write the (n, 2) joint points after the base (elbow, ..., finger) into `out`."""
+        out[:-1] = self._xanchor[self._anchor_ids, :2]
+        out[-1] = self._site_xpos[self._finger, :2]
+        out -= self.base
+        return out
 
     def joint_points(self) -> np.ndarray:
         """(n, 2): the points after the base (elbow, ..., finger), relative to the base."""
-        points = self._points
-        points[:-1] = self._d.xanchor[self._anchor_ids, :2]
-        points[-1] = self._d.site_xpos[self._finger, :2]
-        points -= self.base
-        return points.copy()
+        return self.fill_joint_points(np.empty((self._n, 2)))
 
     def finger(self) -> np.ndarray:
-        return self._d.site_xpos[self._finger, :2] - self.base
+        return self._site_xpos[self._finger, :2] - self.base
 
     def target(self) -> np.ndarray:
-        return self._d.mocap_pos[self._mocap, :2] - self.base
+        return self._mocap_pos[self._mocap, :2] - self.base
 
     def set_target(self, xy) -> None:
-        self._d.mocap_pos[self._mocap, :2] = np.asarray(xy, dtype=float) + self.base
+        self._mocap_pos[self._mocap, :2] = np.asarray(xy, dtype=float) + self.base
 
     def set_joint_angles(self, angles) -> None:
         """Place the arm (and, for servos, their set-points) at `angles`, at rest."""
         angles = np.asarray(angles, dtype=float)
-        self._d.qpos[self._qpos_adr] = angles
-        self._d.qvel[self._dof_adr] = 0.0
+        self._qpos[self._qpos_adr] = angles
+        self._qvel[self._dof_adr] = 0.0
         if self.mode == "position":
-            self._d.ctrl[:] = angles
+            self._ctrl[:] = angles
 
     # --- actuation ------------------------------------------------------------------------
 
@@ -112,32 +126,62 @@ class ArmPhysics(dm_mujoco.Physics):
         if self.mode == "kinematic":
             self._command[:] = action
         elif self.mode == "position":
-            setpoint = self._d.ctrl + action * self.control_dt
-            np.clip(setpoint, self._low, self._high, out=setpoint)
-            self._d.ctrl[:] = setpoint
+            setpoint = self._ctrl + action * self.control_dt
+            np.maximum(setpoint, self._low, out=setpoint)
+            np.minimum(setpoint, self._high, out=self._ctrl)
         else:
-            self._d.ctrl[:] = action
+            self._ctrl[:] = action
 
     def step(self, nstep: int = 1) -> None:
+        """Advance one control step's worth of `nstep` physics steps.
+
+        Dynamic modes step as dm_control's default (legacy) step does, so that
+        positions and velocities are up to date with the state afterwards, but
+        without its per-call context manager: this is the benchmark's hot path.
+        """
         if self.mode == "kinematic":
             self._step_kinematic(nstep)
             return
-        try:
-            super().step(nstep)
-        except control.PhysicsError as err:
+        m, d = self._m, self._d
+        mujoco.mj_step2(m, d)
+        if nstep > 1:
+            mujoco.mj_step(m, d, nstep - 1)
+        mujoco.mj_step1(m, d)
+        if self._warning_counts.any():
+            self._check_warnings()
+
+    def _check_warnings(self) -> None:
+        new = self._warning_counts > self._warnings_seen
+        self._warnings_seen[:] = self._warning_counts
+        if new.any():
+            names = [name for name, is_new in zip(mujoco.mjtWarning.__members__, new) if is_new]
             # MuJoCo has already reset the state to qpos0, so observations stay finite.
             self.diverged = True
-            warnings.warn(f"simulation diverged, the episode ends: {err}", DivergenceWarning, stacklevel=2)
+            warnings.warn(
+                f"simulation diverged ({', '.join(names)}), the episode ends; if this repeats, lower "
+                f"physics_dt or the actuator gains",
+                DivergenceWarning,
+                stacklevel=3,
+            )
+
+    def start_episode(self) -> None:
+        """Called at each episode start: MuJoCo's reset cleared the warning counters."""
+        self.diverged = False
+        self._warnings_seen[:] = self._warning_counts
 
     def _step_kinematic(self, nstep: int) -> None:
-        d = self._d
+        m, d = self._m, self._d
         dt = self.control_dt * nstep
-        previous = d.qpos[self._qpos_adr]
-        qpos = np.clip(previous + self._command * dt, self._low, self._high)
-        d.qvel[self._dof_adr] = (qpos - previous) / dt
-        if self._unlimited.any():
+        previous = self._qpos[self._qpos_adr]
+        qpos = previous + self._command * dt
+        np.maximum(qpos, self._low, out=qpos)
+        np.minimum(qpos, self._high, out=qpos)
+        self._qvel[self._dof_adr] = (qpos - previous) / dt
+        if self._any_unlimited:
             # An unlimited joint wraps, as the seeds' angles do (r %= 2 pi), so it never grows without bound.
             qpos[self._unlimited] = np.mod(qpos[self._unlimited] + np.pi, 2 * np.pi) - np.pi
-        d.qpos[self._qpos_adr] = qpos
+        self._qpos[self._qpos_adr] = qpos
         d.time += dt
-        mujoco.mj_kinematics(self._m, d)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_sensorPos(m, d)
+        mujoco.mj_sensorVel(m, d)

@@ -5,6 +5,7 @@ dm_env and Gymnasium environments both call it."""
 from __future__ import annotations
 
 import collections
+import math
 
 import mujoco
 import numpy as np
@@ -93,20 +94,23 @@ class ReachTask(base.Task):
         self._ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
         self.obs_size = 4 * self.n + 1 + (self.n if self.velocities else 0)
         self._obs = np.zeros(self.obs_size)
+        self._layout, self._base_offset = self._observation_layout(np.zeros(2))
+        self._action = np.empty(self.n)
         self._circle = (0.0, 0.0, 0.0, 1.0)  # moving goal: radius, phase, angular speed, direction
         self._reset_status()
 
     # --- episode --------------------------------------------------------------------------
 
     def initialize_episode(self, physics: ArmPhysics) -> None:
-        physics.diverged = False
+        physics.start_episode()
+        self._layout, self._base_offset = self._observation_layout(physics.base)
         physics.set_joint_angles(self.random.uniform(self._ranges[:, 0], self._ranges[:, 1]))
         physics.set_target(self._sample_goal(physics))
         self.start_from_current(physics)
 
     def start_from_current(self, physics: ArmPhysics) -> None:
         """Start the episode's bookkeeping from the pose and goal now in `physics`."""
-        mujoco.mj_kinematics(physics.model.ptr, physics.data.ptr)
+        mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
         self._reset_status()
         self._measure(physics)
 
@@ -142,13 +146,17 @@ class ReachTask(base.Task):
         action = np.asarray(action, dtype=float)
         if action.shape != (self.n,):
             raise ValueError(f"action has shape {action.shape}, expected ({self.n},): one value per joint")
-        if not np.isfinite(action).all():
+        # One dot product screens for NaN / inf cheaply; the exact test runs only when it fails.
+        if not math.isfinite(action @ action) and not np.isfinite(action).all():
             raise ValueError(
                 f"action {action.tolist()} contains NaN or infinity: the agent produced an invalid "
                 f"command; check its network outputs (actions must be finite, in [-1, 1])"
             )
         # Out-of-range actions are clipped to [-1, 1], as the seeds do.
-        physics.set_action(np.clip(action, -1.0, 1.0))
+        clipped = self._action
+        np.maximum(action, -1.0, out=clipped)
+        np.minimum(clipped, 1.0, out=clipped)
+        physics.set_action(clipped)
 
     def after_step(self, physics: ArmPhysics) -> None:
         if self.goal_mode == "moving":
@@ -158,24 +166,44 @@ class ReachTask(base.Task):
         self.steps += 1
 
     def _reset_status(self) -> None:
+        self._terms, self._reward = {}, 0.0
         self.hold = 0
         self.steps = 0
         self.on_goal = False
         self.distance = 0.0
 
     def _measure(self, physics: ArmPhysics) -> None:
-        points = physics.joint_points()
-        goal = physics.target()
-        offset = goal - points[-1]
-        self.on_goal = bool(abs(offset[0]) < self.half_size and abs(offset[1]) < self.half_size)
-        self.distance = float(np.hypot(offset[0], offset[1]))
-        n2 = 2 * self.n
-        obs = self._obs
-        obs[:n2] = points.ravel() / self.reach
-        obs[n2 : 2 * n2] = (goal - points).ravel() / (2 * self.reach)
-        obs[2 * n2] = 1.0 if self.on_goal else 0.0
+        """Everything the step reports, computed once from the state after the step."""
+        sensed = physics.sensed_positions
+        obs, n = self._obs, self.n
+        # Points / R and (goal - point) / 2R in one product with the sensed positions.
+        np.matmul(self._layout, sensed, out=obs[: 4 * n])
+        if self._base_offset is not None:
+            obs[: 2 * n] += self._base_offset
+        finger, goal = 3 * (n - 1), 3 * n
+        dx = sensed.item(goal) - sensed.item(finger)
+        dy = sensed.item(goal + 1) - sensed.item(finger + 1)
+        self.on_goal = abs(dx) < self.half_size and abs(dy) < self.half_size
+        self.distance = math.hypot(dx, dy)
+        obs[4 * n] = 1.0 if self.on_goal else 0.0
         if self.velocities:
-            np.clip(physics.joint_velocities(), -MAX_JOINT_SPEED, MAX_JOINT_SPEED, out=obs[2 * n2 + 1 :])
+            speed = obs[4 * n + 1 :]
+            np.maximum(physics.sensed_velocities, -MAX_JOINT_SPEED, out=speed)
+            np.minimum(speed, MAX_JOINT_SPEED, out=speed)
+        self._terms = self._reward_terms()
+        self._reward = float(sum(self._terms.values()))
+
+    def _observation_layout(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values."""
+        n, R = self.n, self.reach
+        layout = np.zeros((4 * n, 3 * (n + 1)))
+        for k in range(n):
+            for c in range(2):
+                layout[2 * k + c, 3 * k + c] = 1.0 / R
+                layout[2 * n + 2 * k + c, 3 * n + c] = 0.5 / R
+                layout[2 * n + 2 * k + c, 3 * k + c] = -0.5 / R
+        offset = None if not np.any(base) else -np.tile(base, n) / R
+        return layout, offset
 
     # --- observation, reward, termination ---------------------------------------------------
 
@@ -218,6 +246,9 @@ class ReachTask(base.Task):
 
     def reward_terms(self) -> dict[str, float]:
         """The reward's terms for the current step; `get_reward` is exactly their sum."""
+        return dict(self._terms)
+
+    def _reward_terms(self) -> dict[str, float]:
         if self.reward_type == "tolerance":
             value = rewards.tolerance(self.distance, bounds=(0.0, self.half_size), margin=self.reach)
             return {"reward_tolerance": float(value)}
@@ -227,7 +258,7 @@ class ReachTask(base.Task):
         }
 
     def get_reward(self, physics: ArmPhysics) -> float:
-        return float(sum(self.reward_terms().values()))
+        return self._reward
 
     @property
     def succeeded(self) -> bool:
