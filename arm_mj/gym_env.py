@@ -114,3 +114,15 @@ class ArmReachEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def make_env(model: str = "two_link", mode: str = "torque", max_episode_steps: int | None = None, **kwargs) -> gym.Env:
+    """`gym.make` for any arm, bundled or a user's MJCF path, with the seeds' time
+    limit for its number of links unless `max_episode_steps` is given."""
+    import arm_mj  # noqa: F401  (registers the ids)
+    from arm_mj.models import load_arm
+    from arm_mj.registration import GENERIC_ID
+
+    if max_episode_steps is None:
+        max_episode_steps = default_time_limit(load_arm(model, "kinematic").n_joints)
+    return gym.make(GENERIC_ID, model=model, mode=mode, max_episode_steps=max_episode_steps, **kwargs)

@@ -21,8 +21,14 @@ def env_id(model: str, mode: str) -> str:
     return f"arm_mj/{arm}{name}-v0"
 
 
+GENERIC_ID = "arm_mj/Arm-v0"
+"""any arm: gym.make(GENERIC_ID, model="path/to/arm.xml", mode=..., max_episode_steps=...)"""
+
+
 def register_envs() -> None:
-    """Register 'arm_mj/<Arm><Mode>-v0' for every bundled arm and mode."""
+    """Register 'arm_mj/<Arm><Mode>-v0' for every bundled arm and mode, and the generic 'arm_mj/Arm-v0'."""
+    if GENERIC_ID not in gym.registry:
+        gym.register(id=GENERIC_ID, entry_point="arm_mj.gym_env:ArmReachEnv")
     for arm_name, model in ARMS.items():
         n_joints = 2 if model == "two_link" else 3
         for mode_name, mode in MODE_NAMES.items():

@@ -15,7 +15,7 @@ IDS = [env_id(m, mode) for m in ("two_link", "three_link") for mode in ("kinemat
 
 
 def test_every_arm_and_mode_is_registered():
-    assert sorted(i for i in gym.registry if i.startswith("arm_mj/")) == sorted(IDS)
+    assert sorted(i for i in gym.registry if i.startswith("arm_mj/")) == sorted(IDS + ["arm_mj/Arm-v0"])
     assert env_id("three_link", "position") == "arm_mj/ThreeLinkPosition-v0"
 
 

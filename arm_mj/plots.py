@@ -1,0 +1,65 @@
+"""PNG plots of a run: the course report's Figure 5 and the held-out success rate."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+
+def _read(path: Path) -> dict[str, np.ndarray]:
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    return {k: np.array([float(r[k]) if r[k] not in ("", "None") else np.nan for r in rows]) for k in rows[0]}
+
+
+def _rolling(values: np.ndarray, window: int) -> np.ndarray:
+    if len(values) < window:
+        return values
+    kernel = np.ones(window) / window
+    return np.convolve(values, kernel, mode="valid")
+
+
+def plot_run(run_dir: str | Path) -> list[Path]:
+    """Write figure5.png (steps and reward per step, per episode) and eval_success.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    written = []
+    episodes = _read(run_dir / "episodes.csv")
+    if episodes:
+        fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        window = max(1, len(episodes["episode"]) // 50)
+        for ax, key, label in ((axes[0], "length", "steps per episode"), (axes[1], "reward_per_step", "reward per step")):
+            ax.plot(episodes["episode"], episodes[key], color="0.75", lw=0.6)
+            smooth = _rolling(episodes[key], window)
+            ax.plot(episodes["episode"][window - 1 :], smooth, color="C0", lw=1.5, label=f"mean of {window}")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            ax.legend(loc="best")
+        axes[1].set_xlabel("episode")
+        fig.suptitle(f"{run_dir.name}: training episodes (course report, Figure 5)")
+        fig.tight_layout()
+        written.append(run_dir / "figure5.png")
+        fig.savefig(written[-1], dpi=110)
+        plt.close(fig)
+    evals = _read(run_dir / "eval.csv")
+    if evals:
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(evals["step"], 100 * evals["success_rate"], marker="o", color="C2")
+        ax.set_ylim(-2, 102)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("held-out success (%)")
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{run_dir.name}: held-out evaluation, greedy policy")
+        fig.tight_layout()
+        written.append(run_dir / "eval_success.png")
+        fig.savefig(written[-1], dpi=110)
+        plt.close(fig)
+    return written
