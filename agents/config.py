@@ -46,6 +46,8 @@ class DDPGConfig:
     """update actor and targets once every this many critic updates"""
     norm: str = "none"
     """normalisation after each hidden linear layer: one of none, layer, batch"""
+    obs_norm: bool = False
+    """standardise observations with running statistics of the sampled batches"""
     weight_decay: float = 0.0
     """L2 weight decay of the critic optimiser"""
     grad_clip: float = 0.0

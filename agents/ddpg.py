@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 
 from .config import DDPGConfig
-from .networks import Actor, Critic
+from .networks import Actor, Critic, ObsNormalizer
 from .noise import make_noise
 from .rng import get_rng_state, set_rng_state
 
@@ -33,6 +33,9 @@ class DDPG:
             self.actor = Actor(obs_dim, self.action_low, self.action_high,
                                cfg.actor_hidden, cfg.norm)
             self.critic = Critic(obs_dim, self.act_dim, cfg.critic_hidden, cfg.norm)
+        # Identity until enabled: with obs_norm off the statistics never move from (0, 1)
+        # and the clip at 5 std is far outside normalised observations.
+        self.obs_norm = ObsNormalizer(obs_dim).to(self.device)
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target_net = copy.deepcopy(self.critic)
         for net in (self.actor, self.critic, self.actor_target, self.critic_target_net):
@@ -65,7 +68,7 @@ class DDPG:
         # Single observations would break batch norm in train mode.
         was_training = self.actor.training
         self.actor.eval()
-        action = self.actor(obs_t.unsqueeze(0))[0].cpu().numpy()
+        action = self.actor(self._norm(obs_t.unsqueeze(0)))[0].cpu().numpy()
         self.actor.train(was_training)
         if explore:
             half_range = (self.action_high - self.action_low) / 2.0
@@ -81,6 +84,9 @@ class DDPG:
         # as_tensor is a no-op for tensors already on the device.
         return {k: torch.as_tensor(v, device=self.device).float() for k, v in batch.items()}
 
+    def _norm(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.obs_norm(obs) if self.config.obs_norm else obs
+
     @torch.no_grad()
     def critic_target(self, batch: dict) -> torch.Tensor:
         """y = r + gamma * (1 - terminated) * Q'(s', mu'(s')), shape (B,).
@@ -89,16 +95,20 @@ class DDPG:
         property of the state, so the value beyond it still counts.
         """
         b = self._to_tensors(batch)
-        next_q = self.critic_target_net(b["next_obs"], self.actor_target(b["next_obs"])).view(-1)
+        next_obs = self._norm(b["next_obs"])
+        next_q = self.critic_target_net(next_obs, self.actor_target(next_obs)).view(-1)
         not_done = 1.0 - b["terminated"].view(-1)
         return b["rewards"].view(-1) + self.config.gamma * not_done * next_q
 
     def update(self, batch: dict) -> dict[str, float]:
         cfg = self.config
         b = self._to_tensors(batch)
+        if cfg.obs_norm:
+            self.obs_norm.update(b["obs"])
 
         target = self.critic_target(b)
-        q = self.critic(b["obs"], b["actions"]).view(-1)
+        obs = self._norm(b["obs"])
+        q = self.critic(obs, b["actions"]).view(-1)
         critic_loss = F.mse_loss(q, target)
         self.critic_optim.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -107,7 +117,7 @@ class DDPG:
         self.critic_optim.step()
 
         if self.num_updates % cfg.policy_delay == 0:
-            actor_loss = -self.critic(b["obs"], self.actor(b["obs"])).mean()
+            actor_loss = -self.critic(obs, self.actor(obs)).mean()
             self.actor_optim.zero_grad(set_to_none=True)
             actor_loss.backward()
             # The actor step also left gradients in the critic; they are cleared
@@ -144,6 +154,7 @@ class DDPG:
             "critic_target": self.critic_target_net.state_dict(),
             "actor_optim": self.actor_optim.state_dict(),
             "critic_optim": self.critic_optim.state_dict(),
+            "obs_norm": self.obs_norm.state_dict(),
             "noise": self.noise.state_dict(),
             "rng": get_rng_state(self.rng),
             "num_updates": self.num_updates,
@@ -158,6 +169,7 @@ class DDPG:
         self.critic_target_net.load_state_dict(state["critic_target"])
         self.actor_optim.load_state_dict(state["actor_optim"])
         self.critic_optim.load_state_dict(state["critic_optim"])
+        self.obs_norm.load_state_dict(state["obs_norm"])
         self.noise.load_state_dict(state["noise"])
         set_rng_state(self.rng, state["rng"])
         self.num_updates = int(state["num_updates"])

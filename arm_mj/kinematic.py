@@ -34,7 +34,11 @@ class KinematicArm:
 
     def step(self, action) -> np.ndarray:
         action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        self.angles = np.clip(self.angles + action * self.dt, self.joint_ranges[:, 0], self.joint_ranges[:, 1])
+        angles = np.clip(self.angles + action * self.dt, self.joint_ranges[:, 0], self.joint_ranges[:, 1])
+        # Unlimited joints wrap, as the seeds' `r %= 2 pi` (here into [-pi, pi)).
+        free = np.isinf(self.joint_ranges[:, 1])
+        angles[free] = np.mod(angles[free] + np.pi, 2 * np.pi) - np.pi
+        self.angles = angles
         return self.points()
 
     def points(self) -> np.ndarray:

@@ -52,6 +52,10 @@ def choose_gl_backend(announce=print, probe=_probe) -> str:
     """
     chosen = os.environ.get("MUJOCO_GL")
     if chosen:
+        # A broken back-end fails inside `import mujoco` itself, deep in PyOpenGL: find out first.
+        why = probe(chosen)
+        if why is not None:
+            raise RenderError(f"cannot start off-screen rendering with MUJOCO_GL={chosen} ({why}). {_FIX}")
         announce(f"rendering with MUJOCO_GL={chosen} (set in the environment)")
         return chosen
     failures = []

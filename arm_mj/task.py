@@ -165,6 +165,11 @@ class ReachTask(base.Task):
         self.hold = self.hold + 1 if self.on_goal else 0
         self.steps += 1
 
+    def refresh(self, physics: ArmPhysics) -> None:
+        """Re-measure after the goal was moved from outside (the play demo's mouse),
+        without counting a step. Needs positions up to date (mj_forward)."""
+        self._measure(physics)
+
     def _reset_status(self) -> None:
         self._terms, self._reward = {}, 0.0
         self.hold = 0

@@ -217,13 +217,15 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: str | None = None, pr
             obs, _ = env.reset()
             agent.reset_noise()
             ep_return, ep_length = 0.0, 0
-            if step >= next_checkpoint:
-                save_checkpoint()
-                next_checkpoint = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
 
         if step >= next_eval or step == cfg.total_steps:
             last_eval = run_evaluation()
             next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
+        # Only at an episode end, and after this step's evaluation, so that a resume
+        # repeats exactly what an uninterrupted run would have done next.
+        if ep_length == 0 and step >= next_checkpoint:
+            save_checkpoint()
+            next_checkpoint = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
         bar.update(1)
     bar.close()
     save_checkpoint()

@@ -35,8 +35,10 @@
       <default class="joint_marker">
         <geom type="cylinder" size="0.014 0.012" material="joint"/>
       </default>
+      <!-- The shoulder turns without limit, as the seeds' does: a goal that circles
+           the base never runs the arm into a stop it must unwind from. -->
       <default class="shoulder">
-        <joint range="-3.14159 3.14159"/>
+        <joint limited="false"/>
       </default>
       <!-- Elbow and wrist stop 20 degrees short of folding back onto the link,
            as a real arm's hard stops do. -->

@@ -15,7 +15,9 @@ def test_mujoco_joint_points_equal_the_seeds_trigonometry(name):
     arm = load_arm(name, "kinematic")
     physics = ArmPhysics.from_arm(arm)
     rng = np.random.default_rng(0)
-    angles = rng.uniform(arm.joint_ranges[:, 0], arm.joint_ranges[:, 1], size=(1000, arm.n_joints))
+    # Limited joints over their range; the unlimited shoulder over two full turns.
+    ranges = np.clip(arm.joint_ranges, -2 * np.pi, 2 * np.pi)
+    angles = rng.uniform(ranges[:, 0], ranges[:, 1], size=(1000, arm.n_joints))
     expected = forward_kinematics(angles, arm.link_lengths)
     for q, points in zip(angles, expected):
         physics.set_joint_angles(q)

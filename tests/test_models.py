@@ -33,7 +33,8 @@ def test_geometry(name, n, joints):
     assert arm.joint_names == joints
     np.testing.assert_allclose(arm.link_lengths, [0.1] * n, atol=1e-12)
     assert arm.reach == pytest.approx(0.1 * n)
-    assert np.all(np.isfinite(arm.joint_ranges))
+    assert np.all(np.isinf(arm.joint_ranges[0]))  # the shoulder turns freely, as the seeds' does
+    assert np.all(np.isfinite(arm.joint_ranges[1:]))
 
 
 def test_actuators_are_added_per_mode(arm_mode):
@@ -51,7 +52,8 @@ def test_actuators_are_added_per_mode(arm_mode):
         np.testing.assert_allclose(m.actuator_gainprm[:, 0], 20.0)
         np.testing.assert_allclose(m.actuator_biasprm[:, 1], -20.0)
         assert np.all(m.actuator_biasprm[:, 2] < 0)  # dampratio resolved into a damping gain
-        np.testing.assert_allclose(m.actuator_ctrlrange, arm.joint_ranges)
+        assert not m.actuator_ctrllimited[0]  # the free shoulder's set-point is unbounded too
+        np.testing.assert_allclose(m.actuator_ctrlrange[1:], arm.joint_ranges[1:])
     else:
         np.testing.assert_allclose(m.actuator_gear[:, 0], 0.3)
         np.testing.assert_allclose(m.actuator_ctrlrange, [[-1, 1]] * arm.n_joints)

@@ -1,0 +1,129 @@
+"""The training CLI end to end on tiny budgets: files, exact resume after kill -9, bad checkpoints."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from arm_mj import checkpoint
+from arm_mj.checkpoint import CheckpointError
+
+TINY = [
+    "--actor-hidden", "32", "32", "--critic-hidden", "32", "32", "--batch-size", "32",
+    "--learning-starts", "100", "--eval-episodes", "2", "--no-progress",
+]
+
+
+def _train(args, **kwargs):
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    return subprocess.run([sys.executable, "-m", "arm_mj.train", *args], env=env, capture_output=True, text=True, **kwargs)
+
+
+def _rows(path: Path):
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "smoke"
+    result = _train(["--model", "two_link", "--mode", "torque", "--total-steps", "200", "--eval-every", "100",
+                     "--checkpoint-every", "100", "--out", str(out), *TINY], timeout=300)
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+def test_a_200_step_run_writes_checkpoint_metrics_and_plots(smoke_run):
+    out, result = smoke_run
+    for name in ("checkpoint.pt", "episodes.csv", "eval.csv", "summary.json", "config.json", "figure5.png", "eval_success.png"):
+        assert (out / name).is_file(), name
+    assert any(p.name.startswith("events.out.tfevents") for p in (out / "tb").iterdir())
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["total_steps"] == 200 and summary["mode"] == "torque"
+    assert [int(r["step"]) for r in _rows(out / "eval.csv")] == [100, 200]
+    assert int(_rows(out / "episodes.csv")[0]["length"]) == 200  # a 2-link episode truncates at 200
+    state = torch.load(out / "checkpoint.pt", weights_only=True)
+    assert state["format"] == checkpoint.FORMAT and state["step"] == 200
+    assert "gamma = 0.98" in result.stdout  # the hyperparameters are printed at start
+    assert "wrote" in result.stdout
+
+
+def test_evaluate_cli_reports_the_held_out_success(smoke_run, tmp_path):
+    out, _ = smoke_run
+    target = tmp_path / "e.json"
+    result = subprocess.run([sys.executable, "-m", "arm_mj.evaluate", "--checkpoint", str(out), "--episodes", "3",
+                             "--out", str(target)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(target.read_text())
+    assert report["episodes"] == 3 and 0.0 <= report["success_rate"] <= 1.0
+    assert len(report["episodes_detail"]) == 3
+
+
+def test_resume_after_kill_9_continues_exactly(tmp_path):
+    common = ["--model", "two_link", "--mode", "kinematic", "--total-steps", "1600", "--eval-every", "400",
+              "--checkpoint-every", "200", *TINY]
+    whole = tmp_path / "whole"
+    assert _train([*common, "--out", str(whole)], timeout=300).returncode == 0
+
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "arm_mj.train", *common, "--out", str(killed)],
+                            env=dict(os.environ, OMP_NUM_THREADS="1"), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while not (killed / "checkpoint.pt").exists() and time.time() < deadline:
+        time.sleep(0.02)
+    still_running = proc.poll() is None
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert still_running, "the run finished before it could be killed"
+    assert not (killed / "summary.json").exists()
+
+    resumed = _train(["--resume", str(killed), "--no-progress"], timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert _rows(killed / "episodes.csv") == _rows(whole / "episodes.csv")
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
+    assert strip(_rows(killed / "eval.csv")) == strip(_rows(whole / "eval.csv"))
+    a = torch.load(whole / "checkpoint.pt", weights_only=True)["agent"]["actor"]
+    b = torch.load(killed / "checkpoint.pt", weights_only=True)["agent"]["actor"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_truncated_checkpoint_gives_a_clear_error(smoke_run, tmp_path):
+    out, _ = smoke_run
+    data = (out / "checkpoint.pt").read_bytes()
+    broken = tmp_path / "checkpoint.pt"
+    broken.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="truncated or corrupt"):
+        checkpoint.load(broken)
+    result = subprocess.run([sys.executable, "-m", "arm_mj.evaluate", "--checkpoint", str(broken)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode != 0 and "truncated or corrupt" in result.stderr
+
+
+def test_foreign_and_missing_checkpoints_give_clear_errors(tmp_path):
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    with pytest.raises(CheckpointError, match="not an arm_mj checkpoint"):
+        checkpoint.load(foreign)
+    with pytest.raises(CheckpointError, match="no checkpoint at"):
+        checkpoint.load(tmp_path / "nothing_here")
+
+
+def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
+    path = tmp_path / "checkpoint.pt"
+    checkpoint.save({"step": 1}, path)
+
+    def explode(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(torch, "save", explode)
+    with pytest.raises(OSError, match="disk full"):
+        checkpoint.save({"step": 2}, path)
+    assert checkpoint.load(path)["step"] == 1  # the old checkpoint survives whole
+    assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.pt"]  # no temporary left behind
