@@ -135,8 +135,11 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: str | None = None, pr
     if state is not None:
         # Checkpoints are taken at episode ends, so the run continues with a fresh
         # episode drawn from the environment's restored generator.
-        set_rng_state(env.unwrapped.np_random, state["env_rng"])
+        if state["env_rng"] is not None:
+            set_rng_state(env.unwrapped.np_random, state["env_rng"])
         obs, _ = env.reset()
+    # The generator as the next episode's reset finds it: what a resume restores.
+    env_rng_at_episode_start = None
     agent.reset_noise()
     ep_return, ep_length = 0.0, 0
     next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
@@ -150,7 +153,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: str | None = None, pr
                 "train_config": dataclasses.asdict(cfg),
                 "agent": agent.state_dict(),
                 "buffer": buffer.state_dict(),
-                "env_rng": get_rng_state(env.unwrapped.np_random),
+                "env_rng": env_rng_at_episode_start,
                 "step": step,
                 "episode": episode,
                 "wall_time_s": wall(),
@@ -214,6 +217,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: str | None = None, pr
                 eval="-" if last_eval is None else f"{last_eval['success_rate']:.0%}",
                 refresh=False,
             )
+            env_rng_at_episode_start = get_rng_state(env.unwrapped.np_random)
             obs, _ = env.reset()
             agent.reset_noise()
             ep_return, ep_length = 0.0, 0
