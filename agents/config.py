@@ -12,9 +12,9 @@ from typing import Any, Tuple
 
 @dataclass
 class DDPGConfig:
-    gamma: float = 0.98
-    """discount factor"""
-    tau: float = 0.005
+    gamma: float = 0.9
+    """discount factor; 0.9 keeps gamma^51, the value a 51-step hold gives up by ending the episode, negligible"""
+    tau: float = 0.01
     """target smoothing coefficient: target = tau * online + (1 - tau) * target"""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor"""
@@ -46,8 +46,10 @@ class DDPGConfig:
     """update actor and targets once every this many critic updates"""
     norm: str = "none"
     """normalisation after each hidden linear layer: one of none, layer, batch"""
-    obs_norm: bool = False
+    obs_norm: bool = True
     """standardise observations with running statistics of the sampled batches"""
+    bootstrap_terminations: bool = False
+    """bootstrap through terminations as well (the seeds never masked done: a bug, kept for comparison)"""
     weight_decay: float = 0.0
     """L2 weight decay of the critic optimiser"""
     grad_clip: float = 0.0

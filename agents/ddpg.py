@@ -98,6 +98,8 @@ class DDPG:
         next_obs = self._norm(b["next_obs"])
         next_q = self.critic_target_net(next_obs, self.actor_target(next_obs)).view(-1)
         not_done = 1.0 - b["terminated"].view(-1)
+        if self.config.bootstrap_terminations:
+            not_done = torch.ones_like(not_done)
         return b["rewards"].view(-1) + self.config.gamma * not_done * next_q
 
     def update(self, batch: dict) -> dict[str, float]:

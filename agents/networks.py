@@ -66,7 +66,7 @@ class ObsNormalizer(nn.Module):
     unit-sized joint points) otherwise reach the first layer unevenly.
     """
 
-    def __init__(self, obs_dim: int, clip: float = 5.0, eps: float = 1e-4):
+    def __init__(self, obs_dim: int, clip: float = 5.0, eps: float = 1e-8):
         super().__init__()
         self.clip, self.eps = clip, eps
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))

@@ -19,12 +19,12 @@ from arm_mj.gym_env import make_env
 from arm_mj.models import load_arm
 
 DEFAULT_STEPS = {
-    ("two_link", "kinematic"): 60_000,
+    ("two_link", "kinematic"): 80_000,
     ("two_link", "position"): 80_000,
     ("two_link", "torque"): 80_000,
-    ("three_link", "kinematic"): 120_000,
-    ("three_link", "position"): 200_000,
-    ("three_link", "torque"): 200_000,
+    ("three_link", "kinematic"): 150_000,
+    ("three_link", "position"): 250_000,
+    ("three_link", "torque"): 250_000,
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches)"""
 

@@ -58,7 +58,7 @@ def test_config_help_covers_every_field():
     assert "target smoothing" in helps["tau"]
     text = DDPGConfig().describe()
     assert len(text.splitlines()) == len(names)
-    assert "tau = 0.005" in text and "# target smoothing" in text
+    assert "tau = 0.01" in text and "# target smoothing" in text
 
 
 # ---------------------------------------------------------------- networks
@@ -135,7 +135,7 @@ def test_critic_target_terminated_vs_truncated():
 
 
 def test_update_returns_losses_and_actor_loss_is_minus_q():
-    agent = make_agent()
+    agent = make_agent(obs_norm=False)  # the raw formula; normalisation is tested on its own
     batch = random_batch()
     with torch.no_grad():
         s = torch.from_numpy(batch["obs"])
@@ -412,3 +412,27 @@ def test_learns_1d_reach():
                      device="cpu", seed=0)
     assert final_distance(untrained) > 0.3
     assert final_distance(train_reach()) < 0.1
+
+
+def test_observation_normaliser_tracks_mean_and_variance():
+    from agents.networks import ObsNormalizer
+
+    rng = np.random.default_rng(0)
+    data = rng.normal([0.05, -3.0], [0.01, 2.0], size=(4000, 2))
+    norm = ObsNormalizer(2)
+    for chunk in np.split(data, 16):
+        norm.update(torch.from_numpy(chunk))
+    np.testing.assert_allclose(norm.mean.numpy(), data.mean(0), rtol=1e-9)
+    np.testing.assert_allclose(norm.var.numpy(), data.var(0), rtol=1e-9)
+    scaled = norm(torch.from_numpy(data)).numpy()
+    np.testing.assert_allclose(scaled.std(0), 1.0, atol=0.01)
+
+
+def test_bootstrap_terminations_is_the_seeds_unmasked_target():
+    agent = make_agent(bootstrap_terminations=True)
+    batch = random_batch()
+    batch["terminated"][:] = True
+    masked = make_agent()
+    assert not torch.allclose(agent.critic_target(batch), masked.critic_target(batch))
+    batch["terminated"][:] = False
+    torch.testing.assert_close(agent.critic_target(batch), masked.critic_target(batch))

@@ -51,7 +51,7 @@ def test_a_200_step_run_writes_checkpoint_metrics_and_plots(smoke_run):
     assert int(_rows(out / "episodes.csv")[0]["length"]) == 200  # a 2-link episode truncates at 200
     state = torch.load(out / "checkpoint.pt", weights_only=True)
     assert state["format"] == checkpoint.FORMAT and state["step"] == 200
-    assert "gamma = 0.98" in result.stdout  # the hyperparameters are printed at start
+    assert "gamma = 0.9 " in result.stdout  # the hyperparameters are printed at start
     assert "wrote" in result.stdout
 
 

@@ -1,0 +1,74 @@
+"""How much harder is reaching with real dynamics than with the seeds' kinematic
+arm, for the same learner? Trains our DDPG on every arm x mode x seed at the
+default budgets and tabulates the held-out results.
+
+    python -m benchmarks.kinematic_vs_dynamic [--seeds 3] [--jobs 2] [--out runs/kinematic_vs_dynamic]
+    python -m benchmarks.kinematic_vs_dynamic --quick          # a smoke check, minutes
+    python -m benchmarks.kinematic_vs_dynamic --models two_link --modes kinematic torque
+
+Re-running the same command resumes: finished cells are read back, a killed
+cell continues from its checkpoint. Writes table.md, table.csv and a learning
+curve per cell into the output directory, and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from benchmarks.sweep import Cell, aggregate, markdown, plot_curves, run_cells, write_csv
+
+SEED_FAITHFUL = (
+    ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
+    ("actor_hidden", (300,)), ("critic_hidden", (300,)), ("batch_size", 32), ("buffer_size", 30_000),
+    ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False),
+)
+"""the tutorial's DDPG: no exploration noise, done never masked, learning once 30,000 transitions
+are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32"""
+
+
+def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool) -> list[Cell]:
+    budget = 3000 if quick else None
+    episodes = 10 if quick else 100
+    cells = [Cell(model, mode, seed, budget, eval_episodes=episodes) for model in models for mode in modes
+             for seed in range(seeds)]
+    if seed_row:
+        agent = SEED_FAITHFUL if not quick else tuple((k, 1000 if k in ("learning_starts", "buffer_size") else v)
+                                                      for k, v in SEED_FAITHFUL)
+        cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="seed-faithful two_link kinematic",
+                       agent=agent, eval_episodes=episodes) for seed in range(seeds)]
+        cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="ours two_link kinematic square",
+                       eval_episodes=episodes) for seed in range(seeds)]
+    return cells
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.kinematic_vs_dynamic", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--models", nargs="+", default=["two_link", "three_link"])
+    parser.add_argument("--modes", nargs="+", default=["kinematic", "position", "torque"])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--jobs", type=int, default=None, help="cells at once (default: the core count)")
+    parser.add_argument("--quick", action="store_true", help="3,000-step cells and 10 held-out goals: a smoke check")
+    parser.add_argument("--no-seed-row", action="store_true", help="skip the seed-faithful comparison rows")
+    parser.add_argument("--out", default=None, help="sweep directory (default runs/kinematic_vs_dynamic[_quick])")
+    args = parser.parse_args(argv)
+
+    out = Path(args.out or ("runs/kinematic_vs_dynamic" + ("_quick" if args.quick else "")))
+    cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_seed_row)
+    started = time.perf_counter()
+    summaries = run_cells(cells, out, args.jobs)
+    table = aggregate(cells, summaries)
+    text = markdown(table)
+    (out / "table.md").write_text(text + "\n")
+    write_csv(table, out / "table.csv")
+    curves = plot_curves(cells, out)
+    print(text)
+    print(f"\n{len(cells)} cells in {(time.perf_counter() - started) / 60:.1f} min (cells already finished are "
+          f"read back); wrote {out / 'table.md'}, {out / 'table.csv'} and {len(curves)} curves")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,170 @@
+"""Run a set of training cells in parallel processes, resumably, and aggregate them.
+
+A cell is one training run (arm, mode, seed, budget, agent overrides) in its own
+directory under the sweep directory. Finished cells (summary.json present) are
+never run again; a cell with a checkpoint but no summary resumes from it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    model: str
+    mode: str
+    seed: int
+    total_steps: int | None = None
+    goal_mode: str = "random"
+    label: str = ""
+    """row name in the table; empty: '<model> <mode>'"""
+    agent: tuple = ()
+    """DDPGConfig overrides as (name, value) pairs"""
+    eval_episodes: int = 100
+
+    @property
+    def row(self) -> str:
+        return self.label or f"{self.model} {self.mode}"
+
+    @property
+    def name(self) -> str:
+        return f"{self.row.replace(' ', '-')}-s{self.seed}"
+
+
+def _run_cell(args) -> dict:
+    cell, directory = args
+    import torch
+
+    # One core per cell: cells run side by side, up to the core count.
+    torch.set_num_threads(1)
+    from agents import DDPGConfig
+    from arm_mj.training import TrainConfig, train
+
+    out = Path(directory) / cell.name
+    if (out / "summary.json").exists():
+        return json.loads((out / "summary.json").read_text())
+    resume = str(out) if (out / "checkpoint.pt").exists() else None
+    cfg = TrainConfig(model=cell.model, mode=cell.mode, goal_mode=cell.goal_mode, seed=cell.seed,
+                      total_steps=cell.total_steps, out=str(out), eval_episodes=cell.eval_episodes)
+    return train(cfg, DDPGConfig(**dict(cell.agent)), resume=resume, progress=False)
+
+
+def run_cells(cells: list[Cell], directory: str | Path, jobs: int | None = None) -> list[dict]:
+    """Run every unfinished cell, `jobs` at a time (default: the core count)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(cells)))
+    work = [(cell, str(directory)) for cell in cells]
+    if jobs == 1:
+        return [_run_cell(w) for w in work]
+    # spawn: a fresh interpreter per worker, nothing inherited from this process's MuJoCo or torch.
+    with multiprocessing.get_context("spawn").Pool(jobs, maxtasksperchild=1) as pool:
+        return list(pool.imap(_run_cell, work))
+
+
+def bootstrap_interval(values, confidence: float = 0.95, resamples: int = 10_000, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean, resampling the values (seeds) with replacement."""
+    values = np.asarray(values, dtype=float)
+    if len(values) == 1:
+        return float(values[0]), float(values[0])
+    rng = np.random.default_rng(seed)
+    means = rng.choice(values, size=(resamples, len(values)), replace=True).mean(axis=1)
+    alpha = (1 - confidence) / 2
+    return float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
+
+
+def aggregate(cells: list[Cell], summaries: list[dict]) -> list[dict]:
+    """One row per table row: success mean and bootstrap interval over seeds, and the rest."""
+    rows: dict[str, list[tuple[Cell, dict]]] = {}
+    for cell, summary in zip(cells, summaries):
+        rows.setdefault(cell.row, []).append((cell, summary))
+    table = []
+    for row, members in rows.items():
+        finals = [s["final_eval"] for _, s in members]
+        success = [f["success_rate"] for f in finals]
+        low, high = bootstrap_interval(success)
+        steps = [f["median_steps_to_success"] for f in finals if f.get("median_steps_to_success") is not None]
+        to_80 = [s["steps_to_80pct_success"] for _, s in members]
+        table.append({
+            "row": row,
+            "seeds": len(members),
+            "budget": members[0][1]["total_steps"],
+            "success_mean": float(np.mean(success)),
+            "success_low": low,
+            "success_high": high,
+            "median_steps_to_success": float(np.median(steps)) if steps else None,
+            "final_distance_m": float(np.mean([f["mean_final_distance"] for f in finals])),
+            "steps_to_80pct": float(np.median(to_80)) if all(t is not None for t in to_80) else None,
+            "reached_80pct": f"{sum(t is not None for t in to_80)}/{len(to_80)}",
+            "wall_time_s": float(np.mean([s["wall_time_s"] for _, s in members])),
+        })
+    return table
+
+
+def markdown(table: list[dict]) -> str:
+    lines = [
+        "| cell | seeds | budget (steps) | held-out success, mean [95% CI] | median steps to success | "
+        "final distance (cm) | steps to 80% (median; runs that got there) | wall time per run (min) |",
+        "|---|---:|---:|---|---:|---:|---|---:|",
+    ]
+    for r in table:
+        steps = "–" if r["median_steps_to_success"] is None else f"{r['median_steps_to_success']:.0f}"
+        to_80 = "–" if r["steps_to_80pct"] is None else f"{r['steps_to_80pct']:,.0f}"
+        lines.append(
+            f"| {r['row']} | {r['seeds']} | {r['budget']:,} | {100 * r['success_mean']:.0f}% "
+            f"[{100 * r['success_low']:.0f}, {100 * r['success_high']:.0f}] | {steps} | "
+            f"{100 * r['final_distance_m']:.1f} | {to_80} ({r['reached_80pct']}) | {r['wall_time_s'] / 60:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def write_csv(table: list[dict], path: Path) -> None:
+    import csv
+
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, list(table[0]))
+        writer.writeheader()
+        writer.writerows(table)
+
+
+def plot_curves(cells: list[Cell], directory: Path) -> list[Path]:
+    """One PNG per row: held-out success against steps, a line per seed."""
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by_row: dict[str, list[Cell]] = {}
+    for cell in cells:
+        by_row.setdefault(cell.row, []).append(cell)
+    written = []
+    for row, members in by_row.items():
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        for cell in members:
+            path = directory / cell.name / "eval.csv"
+            if not path.exists():
+                continue
+            with path.open() as f:
+                rows = list(csv.DictReader(f))
+            ax.plot([int(r["step"]) for r in rows], [100 * float(r["success_rate"]) for r in rows],
+                    marker="o", ms=3, label=f"seed {cell.seed}")
+        ax.set_ylim(-2, 102)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("held-out success (%)")
+        ax.set_title(row)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right")
+        fig.tight_layout()
+        written.append(directory / f"curve_{row.replace(' ', '_')}.png")
+        fig.savefig(written[-1], dpi=100)
+        plt.close(fig)
+    return written
