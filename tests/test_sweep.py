@@ -1,0 +1,54 @@
+"""The benchmark table code on tiny budgets: intervals, aggregation, resume."""
+
+import json
+
+import numpy as np
+import pytest
+
+from benchmarks.sweep import Cell, aggregate, bootstrap_interval, markdown, run_cells
+
+TINY_AGENT = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 50))
+
+
+def test_bootstrap_interval_known_values():
+    assert bootstrap_interval([0.7]) == (0.7, 0.7)
+    assert bootstrap_interval([0.9, 0.9, 0.9]) == pytest.approx((0.9, 0.9))
+    # Means of two draws from {0, 1} are 0, 0.5, 1 with probabilities 1/4, 1/2, 1/4.
+    assert bootstrap_interval([0.0, 1.0]) == (0.0, 1.0)
+    low, high = bootstrap_interval([0.0, 1.0], confidence=0.4)
+    assert (low, high) == (0.5, 0.5)
+    assert bootstrap_interval([0.2, 0.4, 0.9], seed=3) == bootstrap_interval([0.2, 0.4, 0.9], seed=3)
+
+
+def _summary(success, steps_to_80, steps=1000):
+    return {"final_eval": {"success_rate": success, "median_steps_to_success": 60.0, "mean_final_distance": 0.01},
+            "steps_to_80pct_success": steps_to_80, "wall_time_s": 120.0, "total_steps": steps}
+
+
+def test_aggregate_and_markdown_have_a_row_per_cell():
+    cells = [Cell("two_link", mode, seed) for mode in ("kinematic", "torque") for seed in range(3)]
+    summaries = [_summary(s, 800 if s >= 0.8 else None) for s in (1.0, 0.9, 0.95, 0.5, 0.9, 0.7)]
+    table = aggregate(cells, summaries)
+    assert [r["row"] for r in table] == ["two_link kinematic", "two_link torque"]
+    assert table[0]["success_mean"] == pytest.approx(0.95)
+    assert table[0]["steps_to_80pct"] == 800 and table[0]["reached_80pct"] == "3/3"
+    assert table[1]["steps_to_80pct"] is None and table[1]["reached_80pct"] == "1/3"
+    assert table[1]["success_low"] <= np.mean([0.5, 0.9, 0.7]) <= table[1]["success_high"]
+    lines = markdown(table).splitlines()
+    assert len(lines) == 2 + len(table)
+    assert lines[2].startswith("| two_link kinematic | 3 | 1,000 | 95% [")
+    assert "| – (1/3) |" in lines[3]
+
+
+def test_sweep_runs_resumes_and_never_reruns_a_finished_cell(tmp_path):
+    cells = [Cell("two_link", "kinematic", seed, total_steps=400, agent=TINY_AGENT, eval_episodes=2) for seed in (0, 1)]
+    first = run_cells(cells, tmp_path, jobs=1)
+    assert [s["total_steps"] for s in first] == [400, 400]
+    finished = tmp_path / cells[0].name / "summary.json"
+    stamp = finished.stat().st_mtime_ns
+    # Cell 1 "killed" after its checkpoint: summary gone, checkpoint kept.
+    (tmp_path / cells[1].name / "summary.json").unlink()
+    again = run_cells(cells, tmp_path, jobs=1)
+    assert finished.stat().st_mtime_ns == stamp  # read back, not retrained
+    assert again[1]["final_eval"] == first[1]["final_eval"]
+    assert json.loads((tmp_path / cells[1].name / "summary.json").read_text())["total_steps"] == 400
