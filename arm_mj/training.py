@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from agents import DDPG, DDPGConfig, ReplayBuffer
-from agents.rng import get_rng_state, set_rng_state
+from agents.loop import OffPolicyLoop
+from agents.rng import set_rng_state
 from arm_mj import checkpoint, evaluation
 from arm_mj.gym_env import make_env
 from arm_mj.models import load_arm
@@ -131,16 +132,14 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: str | None = None, pr
     eval_csv = _Csv(run_dir / "eval.csv", EVAL_FIELDS, step if state else None)
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=step if state else None)
 
-    obs, _ = env.reset(seed=cfg.seed)
+    loop = OffPolicyLoop(env, agent, buffer, seed=cfg.seed)
     if state is not None:
         # Checkpoints are taken at episode ends, so the run continues with a fresh
-        # episode drawn from the environment's restored generator.
+        # episode drawn from the environment's generator as it was then.
         if state["env_rng"] is not None:
             set_rng_state(env.unwrapped.np_random, state["env_rng"])
-        obs, _ = env.reset()
-    # The generator as the next episode's reset finds it: what a resume restores.
-    env_rng_at_episode_start = None
-    agent.reset_noise()
+        loop.restart_episode()
+        loop.steps = step
     ep_return, ep_length = 0.0, 0
     next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
     next_checkpoint = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
@@ -153,7 +152,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: str | None = None, pr
                 "train_config": dataclasses.asdict(cfg),
                 "agent": agent.state_dict(),
                 "buffer": buffer.state_dict(),
-                "env_rng": env_rng_at_episode_start,
+                "env_rng": loop.rng_state_at_episode_start,
                 "step": step,
                 "episode": episode,
                 "wall_time_s": wall(),
@@ -180,33 +179,23 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: str | None = None, pr
     bar = tqdm(total=cfg.total_steps, initial=step, disable=not progress, unit="step", dynamic_ncols=True)
     last_eval = None
     while step < cfg.total_steps:
-        if step < agent_cfg.learning_starts:
-            action = agent.random_action()
-        else:
-            action = agent.act(obs, explore=True)
-        next_obs, reward, terminated, truncated, info = env.step(action)
-        buffer.add(obs, action, reward, next_obs, terminated, truncated)
-        obs = next_obs
-        step += 1
-        ep_return += float(reward)
+        result = loop.step()
+        step = loop.steps
+        ep_return += result.reward
         ep_length += 1
+        if result.losses is not None and step % 1000 == 0:
+            for name, value in result.losses.items():
+                writer.add_scalar(f"train/{name}", value, step)
 
-        if step >= agent_cfg.learning_starts:
-            for _ in range(agent_cfg.updates_per_step):
-                losses = agent.update(buffer.sample(agent_cfg.batch_size))
-            if step % 1000 == 0:
-                for name, value in losses.items():
-                    writer.add_scalar(f"train/{name}", value, step)
-
-        if terminated or truncated:
+        if result.episode_over:
             episode += 1
-            success = bool(info["is_success"])
+            success = bool(result.info["is_success"])
             recent.append((ep_return, success))
             episodes_csv.append(
                 {
                     "episode": episode, "step": step, "length": ep_length, "return": round(ep_return, 4),
                     "reward_per_step": round(ep_return / ep_length, 5), "success": int(success),
-                    "final_distance": round(float(info["distance"]), 5),
+                    "final_distance": round(float(result.info["distance"]), 5),
                 }
             )
             writer.add_scalar("train/episode_return", ep_return, step)
@@ -217,9 +206,6 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: str | None = None, pr
                 eval="-" if last_eval is None else f"{last_eval['success_rate']:.0%}",
                 refresh=False,
             )
-            env_rng_at_episode_start = get_rng_state(env.unwrapped.np_random)
-            obs, _ = env.reset()
-            agent.reset_noise()
             ep_return, ep_length = 0.0, 0
 
         if step >= next_eval or step == cfg.total_steps:

@@ -63,27 +63,20 @@ def _episode_return(env, agent) -> float:
 
 def run(task: str, seed: int, checkpoints: list[int], eval_episodes: int) -> dict[int, float]:
     from agents import DDPG, DDPGConfig, ReplayBuffer
+    from agents.loop import OffPolicyLoop
 
     env, eval_env = DmControlEnv("reacher", task, seed), DmControlEnv("reacher", task, 10_000 + seed)
     cfg = DDPGConfig()
     agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, cfg, seed=seed)
     buffer = ReplayBuffer(min(cfg.buffer_size, max(checkpoints)), env.observation_space.shape[0],
                           env.action_space.shape[0], seed=seed + 1)
-    obs, _ = env.reset()
+    loop = OffPolicyLoop(env, agent, buffer)
     returns, started = {}, time.perf_counter()
-    for step in range(1, max(checkpoints) + 1):
-        action = agent.random_action() if step <= cfg.learning_starts else agent.act(obs, explore=True)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        buffer.add(obs, action, reward, next_obs, terminated, truncated)
-        obs = next_obs
-        if terminated or truncated:
-            obs, _ = env.reset()
-            agent.reset_noise()
-        if step > cfg.learning_starts:
-            agent.update(buffer.sample(cfg.batch_size))
-        if step in checkpoints:
-            returns[step] = statistics.mean(_episode_return(eval_env, agent) for _ in range(eval_episodes))
-            print(f"  reacher-{task} seed {seed} step {step:,}: return {returns[step]:.0f} "
+    while loop.steps < max(checkpoints):
+        loop.step()
+        if loop.steps in checkpoints:
+            returns[loop.steps] = statistics.mean(_episode_return(eval_env, agent) for _ in range(eval_episodes))
+            print(f"  reacher-{task} seed {seed} step {loop.steps:,}: return {returns[loop.steps]:.0f} "
                   f"({(time.perf_counter() - started) / 60:.1f} min)", flush=True)
     return returns
 

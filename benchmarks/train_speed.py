@@ -37,24 +37,18 @@ def _make_env():
 
 def _ours_throughput(steps: int, warmup: int) -> float:
     from agents import DDPG, DDPGConfig, ReplayBuffer
+    from agents.loop import OffPolicyLoop
 
     env = _make_env()
     cfg = DDPGConfig(learning_starts=warmup, batch_size=256)
     agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, cfg, device="cpu")
     buffer = ReplayBuffer(warmup + steps, env.observation_space.shape[0], env.action_space.shape[0], seed=0)
-    obs, _ = env.reset(seed=0)
-    start = None
-    for t in range(warmup + steps):
-        if t == warmup:
-            start = time.perf_counter()
-        action = agent.random_action() if t < warmup else agent.act(obs, explore=True)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        buffer.add(obs, action, reward, next_obs, terminated, truncated)
-        obs = next_obs
-        if terminated or truncated:
-            obs, _ = env.reset()
-        if t >= warmup:
-            agent.update(buffer.sample(cfg.batch_size))
+    loop = OffPolicyLoop(env, agent, buffer, seed=0)
+    for _ in range(warmup):  # random actions, no updates: not timed
+        loop.step()
+    start = time.perf_counter()
+    for _ in range(steps):
+        loop.step()
     rate = steps / (time.perf_counter() - start)
     env.close()
     return rate
@@ -129,31 +123,23 @@ def _time_to_success_sb3(budget: int, every: int, threshold: float) -> list[tupl
 
 def _time_to_success_ours(budget: int, every: int, threshold: float) -> list[tuple[int, float, float]]:
     from agents import DDPG, DDPGConfig, ReplayBuffer
+    from agents.loop import OffPolicyLoop
     from arm_mj.evaluation import evaluate
 
     env, eval_env = _make_env(), _make_env()
-    cfg = DDPGConfig()
-    agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, cfg, device="cpu")
+    agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, DDPGConfig(),
+                 device="cpu")
     buffer = ReplayBuffer(budget, env.observation_space.shape[0], env.action_space.shape[0], seed=1)
-    obs, _ = env.reset(seed=0)
-    curve, trained, step = [], 0.0, 0
-    while step < budget:
+    loop = OffPolicyLoop(env, agent, buffer, seed=0)
+    curve, trained = [], 0.0
+    while loop.steps < budget:
         start = time.perf_counter()
         for _ in range(every):
-            action = agent.random_action() if step < cfg.learning_starts else agent.act(obs, explore=True)
-            next_obs, reward, terminated, truncated, _ = env.step(action)
-            buffer.add(obs, action, reward, next_obs, terminated, truncated)
-            obs = next_obs
-            step += 1
-            if terminated or truncated:
-                obs, _ = env.reset()
-                agent.reset_noise()
-            if step >= cfg.learning_starts:
-                agent.update(buffer.sample(cfg.batch_size))
+            loop.step()
         trained += time.perf_counter() - start
         summary, _ = evaluate(eval_env, lambda o: agent.act(o, explore=False), episodes=100)
-        curve.append((step, trained, summary["success_rate"]))
-        print(f"  ours step {step}: success {summary['success_rate']:.0%} after {trained / 60:.1f} min", flush=True)
+        curve.append((loop.steps, trained, summary["success_rate"]))
+        print(f"  ours step {loop.steps}: success {summary['success_rate']:.0%} after {trained / 60:.1f} min", flush=True)
         if summary["success_rate"] >= threshold:
             break
     return curve
