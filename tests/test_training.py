@@ -127,3 +127,15 @@ def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
         checkpoint.save({"step": 2}, path)
     assert checkpoint.load(path)["step"] == 1  # the old checkpoint survives whole
     assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.pt"]  # no temporary left behind
+
+
+def test_train_video_flag_writes_a_clip_at_each_evaluation(tmp_path):
+    out = tmp_path / "video_run"
+    result = _train(["--model", "two_link", "--mode", "kinematic", "--total-steps", "100", "--eval-every", "50",
+                     "--video", "--out", str(out), *TINY], timeout=300)
+    assert result.returncode == 0, result.stderr
+    clips = sorted((out / "videos").glob("*.mp4"))
+    assert [c.name for c in clips] == ["eval_00000050.mp4", "eval_00000100.mp4"]
+    import imageio.v3 as iio
+
+    assert iio.imread(clips[0]).shape[1:] == (240, 320, 3)
