@@ -80,7 +80,7 @@ class DDPGConfig:
     @classmethod
     def field_help(cls) -> dict[str, str]:
         """Field name -> its docstring, e.g. for argparse help=."""
-        return dict(_field_docstrings(cls))
+        return dict(field_docstrings(cls))
 
     def describe(self) -> str:
         helps = self.field_help()
@@ -92,7 +92,7 @@ class DDPGConfig:
 
 
 @lru_cache(maxsize=None)
-def _field_docstrings(cls) -> tuple[tuple[str, str], ...]:
+def field_docstrings(cls) -> tuple[tuple[str, str], ...]:
     # The docstrings are plain string expressions, invisible at runtime, so read
     # them back from the class source: an annotated assignment followed by a string.
     try:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 
 from .buffer import ReplayBuffer
 from .ddpg import DDPG

@@ -8,5 +8,6 @@ import MuJoCo, so entry points can choose MUJOCO_GL first.
 from arm_mj.registration import env_id, register_envs
 
 __version__ = "0.1.0"
+__all__ = ["env_id", "register_envs"]
 
 register_envs()

@@ -17,10 +17,10 @@ import typing
 
 
 def _add_dataclass_options(parser: argparse.ArgumentParser, cls, title: str, skip=()) -> None:
-    from agents.config import _field_docstrings
+    from agents.config import field_docstrings
 
     group = parser.add_argument_group(title)
-    helps = dict(_field_docstrings(cls))
+    helps = dict(field_docstrings(cls))
     hints = typing.get_type_hints(cls)
     for field in dataclasses.fields(cls):
         if field.name in skip:

@@ -37,7 +37,7 @@ def test_gl_fallback_names_the_fix_when_no_backend_works(monkeypatch):
 
     def broken(backend):
         tried.append(backend)
-        return f"libEGL.so.1: cannot open shared object file" if backend == "egl" else "no libOSMesa"
+        return "libEGL.so.1: cannot open shared object file" if backend == "egl" else "no libOSMesa"
 
     with pytest.raises(RenderError) as err:
         choose_gl_backend(announce=lambda msg: None, probe=broken)

@@ -1,6 +1,5 @@
 """The seeds' task semantics: observation layout, reward, hold rule, goal modes, bad input."""
 
-import warnings
 
 import numpy as np
 import pytest
