@@ -23,6 +23,9 @@ class EpisodeResult:
     total_reward: float
     first_on_goal: int | None
     """the first step with the finger on the goal, None if never"""
+    exits: int = 0
+    """times the finger left the goal after first reaching it: a holding policy has ~0,
+    one that hovers to dodge the hold termination has many"""
 
 
 def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], seed: int, on_step=None) -> EpisodeResult:
@@ -34,17 +37,19 @@ def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], seed: int, on_s
     obs, info = env.reset(seed=seed)
     if on_step is not None:
         on_step(env, obs, info)
-    total, steps, first_on_goal = 0.0, 0, None
+    total, steps, first_on_goal, exits, was_on = 0.0, 0, None, 0, bool(info["on_goal"])
     while True:
         obs, reward, terminated, truncated, info = env.step(policy(obs))
         steps += 1
         total += float(reward)
         if first_on_goal is None and info["on_goal"]:
             first_on_goal = steps
+        exits += int(was_on and not info["on_goal"] and first_on_goal is not None)
+        was_on = bool(info["on_goal"])
         if on_step is not None:
             on_step(env, obs, info)
         if terminated or truncated:
-            return EpisodeResult(bool(info["is_success"]), steps, float(info["distance"]), total, first_on_goal)
+            return EpisodeResult(bool(info["is_success"]), steps, float(info["distance"]), total, first_on_goal, exits)
 
 
 def summarize(results: list[EpisodeResult]) -> dict:
@@ -57,6 +62,7 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "mean_final_distance": float(np.mean([r.final_distance for r in results])),
         "mean_return": float(np.mean([r.total_reward for r in results])),
         "reached_share": float(np.mean([r.first_on_goal is not None for r in results])),
+        "mean_exits_after_reach": float(np.mean([r.exits for r in results])),
     }
 
 

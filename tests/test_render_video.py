@@ -181,3 +181,4 @@ def test_play_without_a_display_points_to_video(monkeypatch, capsys):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert play.main(["--checkpoint", "whatever"]) == 2
     assert "python -m arm_mj.video" in capsys.readouterr().err
+

@@ -1,0 +1,42 @@
+"""Held-out evaluation bookkeeping, on a scripted stand-in env."""
+
+import numpy as np
+import pytest
+
+from arm_mj.evaluation import EVAL_SEED, evaluate, run_episode, summarize
+
+
+class ScriptedEnv:
+    """Replays an on-goal sequence; the last step terminates if `success`."""
+
+    def __init__(self, on_goal, success):
+        self.on_goal, self.success = on_goal, success
+        self.seeds = []
+
+    def reset(self, seed=None):
+        self.seeds.append(seed)
+        self.t = 0
+        return np.zeros(3), {"on_goal": False}
+
+    def step(self, action):
+        self.t += 1
+        done = self.t == len(self.on_goal)
+        info = {"on_goal": self.on_goal[self.t - 1], "is_success": done and self.success, "distance": 0.01 * self.t}
+        return np.zeros(3), float(info["on_goal"]), done and self.success, done and not self.success, info
+
+
+def test_episode_result_counts_first_reach_and_exits():
+    env = ScriptedEnv([False, False, True, True, False, True, False, False, True], success=False)
+    result = run_episode(env, lambda obs: np.zeros(2), seed=5)
+    assert (result.steps, result.first_on_goal, result.exits, result.success) == (9, 3, 2, False)
+    assert result.total_reward == 4.0 and result.final_distance == pytest.approx(0.09)
+
+
+def test_held_out_set_is_fixed_and_summarised():
+    env = ScriptedEnv([True] * 4, success=True)
+    summary, results = evaluate(env, lambda obs: np.zeros(2), episodes=3)
+    assert env.seeds == [EVAL_SEED, EVAL_SEED + 1, EVAL_SEED + 2]
+    assert summary["success_rate"] == 1.0 and summary["median_steps_to_success"] == 4.0
+    assert summary["mean_exits_after_reach"] == 0.0 and summary["reached_share"] == 1.0
+    mixed = summarize(results + [run_episode(ScriptedEnv([False] * 5, success=False), lambda o: o, seed=0)])
+    assert mixed["success_rate"] == 0.75 and mixed["reached_share"] == 0.75
