@@ -52,11 +52,9 @@ class EpisodeRecorder:
         self.renderer = FrameRenderer(self.env.physics.model.ptr, width=width, height=height, camera=camera)
         self.title = title
         self.frames: list[np.ndarray] = []
-        self._step = 0
 
     def record(self, env, obs, info) -> None:
         task = self.env.task
-        self._step = 0 if task.steps == 0 else self._step + 1
         frame = self.renderer.render(self.env.physics.data.ptr, on_goal=task.on_goal)
         lines = [f"step {task.steps}", f"distance {100 * task.distance:.1f} cm"]
         if task.goal_mode != "moving":
