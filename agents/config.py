@@ -38,6 +38,8 @@ class DDPGConfig:
     """noise calls over which sigma decays linearly to noise_sigma_final (0 = no decay)"""
     noise_sigma_final: float = 0.05
     """exploration noise std after the decay"""
+    random_eps: float = 0.0
+    """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's random_eps"""
     ou_theta: float = 0.15
     """mean-reversion rate of the Ornstein-Uhlenbeck noise"""
     updates_per_step: int = 1
@@ -54,6 +56,8 @@ class DDPGConfig:
     """L2 weight decay of the critic optimiser"""
     grad_clip: float = 0.0
     """max gradient norm for actor and critic (0 = off)"""
+    action_l2: float = 0.0
+    """weight of mean((action / half range)^2) added to the actor loss (0 = off), as in HER's action_l2"""
 
     def __post_init__(self):
         # JSON/argparse round trips turn tuples into lists; keep one canonical type.

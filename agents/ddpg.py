@@ -73,6 +73,11 @@ class DDPG:
         if explore:
             half_range = (self.action_high - self.action_low) / 2.0
             action = action + self.noise() * half_range
+            # Gaussian noise around a saturated action never tries the other side,
+            # e.g. unfolding a joint that presses on its limit; uniform actions do.
+            eps = self.config.random_eps
+            if eps > 0 and self.rng.random() < eps:
+                return self.random_action()
         return np.clip(action, self.action_low, self.action_high).astype(np.float32)
 
     def reset_noise(self) -> None:
@@ -119,7 +124,13 @@ class DDPG:
         self.critic_optim.step()
 
         if self.num_updates % cfg.policy_delay == 0:
-            actor_loss = -self.critic(obs, self.actor(obs)).mean()
+            action = self.actor(obs)
+            actor_loss = -self.critic(obs, action).mean()
+            if cfg.action_l2 > 0:
+                # Pulls the policy towards zero where the critic is flat, so an arm
+                # whose zero action means "stay" stops chattering on the goal.
+                scaled = (action - self.actor.action_bias) / self.actor.action_scale
+                actor_loss = actor_loss + cfg.action_l2 * scaled.pow(2).mean()
             self.actor_optim.zero_grad(set_to_none=True)
             actor_loss.backward()
             # The actor step also left gradients in the critic; they are cleared

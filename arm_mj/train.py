@@ -68,9 +68,9 @@ def main(argv=None) -> int:
         from arm_mj.render import choose_gl_backend
 
         choose_gl_backend()
-    from arm_mj.training import train
+    from arm_mj.training import default_agent_config, train
 
-    agent_cfg = DDPGConfig(**_overrides(args, DDPGConfig))
+    agent_cfg = default_agent_config(train_cfg.mode, **_overrides(args, DDPGConfig))
     if args.resume is None:
         resolved = train_cfg.resolved()
         print(f"training {resolved.model} ({resolved.mode}, {resolved.goal_mode} goals) for "

@@ -29,6 +29,20 @@ DEFAULT_STEPS = {
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches)"""
 
+MODE_AGENT_DEFAULTS: dict[str, dict] = {
+    # The kinematic arm's action is a joint displacement, so an actor that keeps
+    # chasing a flat critic on the goal chatters off it, or presses a joint on
+    # its limit; the DDPG paper's slower actor (1e-4) held 99% against 90%
+    # (2-link, seed 1, benchmarks/RESULTS.md).
+    "kinematic": {"actor_lr": 1e-4},
+}
+"""DDPGConfig fields the plain command sets per actuator mode, under any the user gives"""
+
+
+def default_agent_config(mode: str, **overrides) -> DDPGConfig:
+    """The agent config the plain command uses for `mode`, with `overrides` on top."""
+    return DDPGConfig(**{**MODE_AGENT_DEFAULTS.get(mode, {}), **overrides})
+
 EPISODE_FIELDS = ("episode", "step", "length", "return", "reward_per_step", "success", "final_distance")
 EVAL_FIELDS = ("step", "success_rate", "median_steps_to_success", "mean_final_distance", "mean_return", "wall_time_s")
 

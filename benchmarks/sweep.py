@@ -44,8 +44,7 @@ def _run_cell(args) -> dict:
 
     # One core per cell: cells run side by side, up to the core count.
     torch.set_num_threads(1)
-    from agents import DDPGConfig
-    from arm_mj.training import TrainConfig, train
+    from arm_mj.training import TrainConfig, default_agent_config, train
 
     out = Path(directory) / cell.name
     if (out / "summary.json").exists():
@@ -53,7 +52,7 @@ def _run_cell(args) -> dict:
     resume = str(out) if (out / "checkpoint.pt").exists() else None
     cfg = TrainConfig(model=cell.model, mode=cell.mode, goal_mode=cell.goal_mode, seed=cell.seed,
                       total_steps=cell.total_steps, out=str(out), eval_episodes=cell.eval_episodes)
-    return train(cfg, DDPGConfig(**dict(cell.agent)), resume=resume, progress=False)
+    return train(cfg, default_agent_config(cell.mode, **dict(cell.agent)), resume=resume, progress=False)
 
 
 def run_cells(cells: list[Cell], directory: str | Path, jobs: int | None = None) -> list[dict]:

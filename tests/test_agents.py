@@ -436,3 +436,59 @@ def test_bootstrap_terminations_is_the_seeds_unmasked_target():
     assert not torch.allclose(agent.critic_target(batch), masked.critic_target(batch))
     batch["terminated"][:] = False
     torch.testing.assert_close(agent.critic_target(batch), masked.critic_target(batch))
+
+
+def _flat_critic_agent(**overrides):
+    """An agent whose critic is Q = 0 everywhere and never trains, so only the penalty moves the actor."""
+    agent = make_agent(obs_norm=False, critic_lr=0.0, actor_lr=1e-2, **overrides)
+    last = [m for m in agent.critic.modules() if isinstance(m, torch.nn.Linear)][-1]
+    actor_out = [m for m in agent.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()
+        actor_out.bias.fill_(1.0)  # start well off the centre of the action range
+    return agent
+
+
+def _scaled_actions(agent, obs):
+    with torch.no_grad():
+        a = agent.actor(torch.from_numpy(obs))
+        return ((a - agent.actor.action_bias) / agent.actor.action_scale).numpy()
+
+
+def test_action_l2_is_added_to_the_actor_loss_and_pulls_actions_to_the_centre():
+    batch = random_batch()
+    agent = _flat_critic_agent(action_l2=0.5)
+    before = _scaled_actions(agent, batch["obs"])
+    info = agent.update(batch)
+    # Q is identically 0, so the actor loss is the penalty alone, on the pre-step actor.
+    assert info["actor_loss"] == pytest.approx(0.5 * float(np.mean(before ** 2)), rel=1e-5)
+    for _ in range(50):
+        agent.update(batch)
+    after = _scaled_actions(agent, batch["obs"])
+    assert np.mean(after ** 2) < 0.5 * np.mean(before ** 2)
+
+
+def test_action_l2_off_leaves_a_flat_critic_s_actor_unchanged():
+    batch = random_batch()
+    agent = _flat_critic_agent()
+    before = _scaled_actions(agent, batch["obs"])
+    info = agent.update(batch)
+    assert info["actor_loss"] == 0.0
+    np.testing.assert_array_equal(_scaled_actions(agent, batch["obs"]), before)
+
+
+def test_random_eps_replaces_that_share_of_exploring_actions_with_uniform_ones():
+    obs = np.zeros(OBS_DIM, np.float32)
+    everywhere = make_agent(random_eps=1.0, noise="none")
+    acts = np.array([everywhere.act(obs, explore=True) for _ in range(4000)])
+    span = HIGH - LOW
+    np.testing.assert_allclose(acts.mean(0), (LOW + HIGH) / 2, atol=0.03 * span.max())
+    np.testing.assert_allclose(acts.std(0), span / np.sqrt(12), rtol=0.05)
+
+    quarter = make_agent(random_eps=0.25, noise="none")
+    greedy = quarter.act(obs, explore=False)
+    acts = np.array([quarter.act(obs, explore=True) for _ in range(4000)])
+    replaced = np.any(acts != greedy, axis=1).mean()
+    assert replaced == pytest.approx(0.25, abs=0.03)
+    assert np.all(quarter.act(obs, explore=False) == greedy)
