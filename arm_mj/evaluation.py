@@ -26,6 +26,9 @@ class EpisodeResult:
     exits: int = 0
     """times the finger left the goal after first reaching it: a holding policy has ~0,
     one that hovers to dodge the hold termination has many"""
+    ended_at_limit: bool = False
+    """a joint was on one of its stops at the last step (a policy pressing a folded joint
+    further into its stop never reaches the goal)"""
 
 
 def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], seed: int, on_step=None) -> EpisodeResult:
@@ -49,7 +52,10 @@ def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], seed: int, on_s
         if on_step is not None:
             on_step(env, obs, info)
         if terminated or truncated:
-            return EpisodeResult(bool(info["is_success"]), steps, float(info["distance"]), total, first_on_goal, exits)
+            physics = getattr(getattr(env, "unwrapped", env), "physics", None)
+            at_limit = bool(physics.joints_at_limit().any()) if hasattr(physics, "joints_at_limit") else False
+            return EpisodeResult(bool(info["is_success"]), steps, float(info["distance"]), total, first_on_goal,
+                                 exits, at_limit)
 
 
 def summarize(results: list[EpisodeResult]) -> dict:
@@ -63,6 +69,10 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "mean_return": float(np.mean([r.total_reward for r in results])),
         "reached_share": float(np.mean([r.first_on_goal is not None for r in results])),
         "mean_exits_after_reach": float(np.mean([r.exits for r in results])),
+        # The two ways a reaching policy fails, counted over the failed episodes.
+        "failures_never_reached": sum(not r.success and r.first_on_goal is None for r in results),
+        "failures_reached_not_held": sum(not r.success and r.first_on_goal is not None for r in results),
+        "failures_ended_at_joint_limit": sum(not r.success and r.ended_at_limit for r in results),
     }
 
 

@@ -97,6 +97,11 @@ class ArmPhysics(dm_mujoco.Physics):
         """(n, 2): the points after the base (elbow, ..., finger), relative to the base."""
         return self.fill_joint_points(np.empty((self._n, 2)))
 
+    def joints_at_limit(self, tolerance: float = 0.01) -> np.ndarray:
+        """(n,) bool: each limited joint within `tolerance` rad of one of its stops."""
+        angles = self.joint_angles()
+        return ~self._unlimited & ((angles <= self._low + tolerance) | (angles >= self._high - tolerance))
+
     def finger(self) -> np.ndarray:
         return self._site_xpos[self._finger, :2] - self.base
 

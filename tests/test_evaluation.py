@@ -40,3 +40,27 @@ def test_held_out_set_is_fixed_and_summarised():
     assert summary["mean_exits_after_reach"] == 0.0 and summary["reached_share"] == 1.0
     mixed = summarize(results + [run_episode(ScriptedEnv([False] * 5, success=False), lambda o: o, seed=0)])
     assert mixed["success_rate"] == 0.75 and mixed["reached_share"] == 0.75
+    assert (mixed["failures_never_reached"], mixed["failures_reached_not_held"]) == (1, 0)
+    assert mixed["failures_ended_at_joint_limit"] == 0  # a scripted env has no physics to ask
+
+
+def test_a_policy_pressing_the_elbow_on_its_stop_is_counted_as_ending_at_the_limit():
+    from arm_mj.gym_env import make_env
+
+    env = make_env("two_link", "kinematic")
+    try:
+        # Fold the elbow as far as it goes and never move the shoulder: the finger circles
+        # nothing, so almost every held-out goal is missed with the elbow on its stop.
+        summary, results = evaluate(env, lambda obs: np.array([0.0, -1.0], np.float32), episodes=5)
+        assert summary["success_rate"] == 0.0
+        assert summary["failures_ended_at_joint_limit"] == 5 and all(r.ended_at_limit for r in results)
+        free, _ = evaluate(env, lambda obs: np.zeros(2, np.float32), episodes=5)
+        assert free["failures_ended_at_joint_limit"] == 0  # random start poses are off the stops
+        physics = env.unwrapped.physics
+        low, high = physics._low, physics._high
+        physics.set_joint_angles([0.0, high[1]])
+        assert physics.joints_at_limit().tolist() == [False, True]
+        physics.set_joint_angles([10.0, 0.5 * (low[1] + high[1])])  # the shoulder has no stops
+        assert physics.joints_at_limit().tolist() == [False, False]
+    finally:
+        env.close()
