@@ -1,18 +1,28 @@
 """A bridge to published scores: our DDPG, unchanged, on dm_control's reacher.
 
-    python -m benchmarks.dmc_bridge [--tasks easy hard] [--seeds 3] [--checkpoints 100000 250000 500000]
+    python -m benchmarks.dmc_bridge [--tasks easy hard] [--seeds 3] [--checkpoints 100000 250000 500000] [--jobs 2]
     python -m benchmarks.dmc_bridge --quick           # minutes: 10k steps, 1 seed, return at 5k and 10k
 
 Reports the mean episode return (10 greedy episodes, 1000 steps each) at each
 checkpoint, against the published DDPG figures at 500k steps, mean of 10
 seeds (danijar/dreamerv3 score files): 964 +- 12 (easy), 974 +- 16 (hard).
+
+Each (task, seed) run has its own directory under --out, runs side by side up
+to --jobs, and writes returns.json after every checkpoint. A killed run resumes
+from its last checkpoint.pt (saved at episode ends every --save-every steps),
+and the table is printed from whatever returns are on disk, so a sweep of
+several hours can be spread over sessions.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import os
 import statistics
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -40,8 +50,19 @@ class DmControlEnv(gym.Env):
     def _flat(observation) -> np.ndarray:
         return np.concatenate([np.asarray(v, dtype=np.float64).ravel() for v in observation.values()])
 
+    def random_state(self) -> dict:
+        """The suite task's generator, the only randomness of an episode, as plain python."""
+        from agents.rng import _to_python
+
+        return _to_python(self._env.task.random.get_state(legacy=False))
+
+    def set_random_state(self, state: dict) -> None:
+        self._env.task.random.set_state(state)
+
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
+        # Kept so a checkpoint taken after this reset can replay it on resume.
+        self.random_state_before_reset = self.random_state()
         return self._flat(self._env.reset().observation), {}
 
     def step(self, action):
@@ -61,48 +82,135 @@ def _episode_return(env, agent) -> float:
             return total
 
 
-def run(task: str, seed: int, checkpoints: list[int], eval_episodes: int) -> dict[int, float]:
+@dataclasses.dataclass(frozen=True)
+class BridgeRun:
+    task: str
+    seed: int
+    checkpoints: tuple
+    """environment steps at which the greedy return is measured; the last is the budget"""
+    eval_episodes: int = 10
+    save_every: int = 50_000
+    """environment steps between checkpoints (taken at the next episode end)"""
+    agent: tuple = ()
+    """DDPGConfig overrides as (name, value) pairs; the bridge itself uses none"""
+
+    @property
+    def name(self) -> str:
+        return f"reacher-{self.task}-s{self.seed}"
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def run(spec: BridgeRun, directory: str | Path) -> dict:
+    """Train one (task, seed) run to its last checkpoint, resuming if it was cut short."""
     from agents import DDPG, DDPGConfig, ReplayBuffer
     from agents.loop import OffPolicyLoop
+    from arm_mj import checkpoint
 
-    env, eval_env = DmControlEnv("reacher", task, seed), DmControlEnv("reacher", task, 10_000 + seed)
-    cfg = DDPGConfig()
-    agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, cfg, seed=seed)
-    buffer = ReplayBuffer(min(cfg.buffer_size, max(checkpoints)), env.observation_space.shape[0],
-                          env.action_space.shape[0], seed=seed + 1)
+    out = Path(directory) / spec.name
+    out.mkdir(parents=True, exist_ok=True)
+    results_path = out / "returns.json"
+    budget = max(spec.checkpoints)
+    if results_path.exists():
+        done = json.loads(results_path.read_text())
+        if all(str(c) in done["returns"] for c in spec.checkpoints):
+            return done
+
+    env, eval_env = DmControlEnv("reacher", spec.task, spec.seed), DmControlEnv("reacher", spec.task, 10_000 + spec.seed)
+    cfg = DDPGConfig(**dict(spec.agent))
+    agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, cfg, seed=spec.seed)
+    buffer = ReplayBuffer(cfg.buffer_size, env.observation_space.shape[0], env.action_space.shape[0], seed=spec.seed + 1)
     loop = OffPolicyLoop(env, agent, buffer)
-    returns, started = {}, time.perf_counter()
-    while loop.steps < max(checkpoints):
-        loop.step()
-        if loop.steps in checkpoints:
-            returns[loop.steps] = statistics.mean(_episode_return(eval_env, agent) for _ in range(eval_episodes))
-            print(f"  reacher-{task} seed {seed} step {loop.steps:,}: return {returns[loop.steps]:.0f} "
-                  f"({(time.perf_counter() - started) / 60:.1f} min)", flush=True)
-    return returns
+    returns, wall_before = {}, 0.0
+    if (out / "checkpoint.pt").exists():
+        state = checkpoint.load(out)
+        agent.load_state_dict(state["agent"])
+        buffer.load_state_dict(state["buffer"])
+        env.set_random_state(state["env_random"])
+        eval_env.set_random_state(state["eval_env_random"])
+        loop.restart_episode()
+        loop.steps, wall_before, returns = state["step"], state["wall_time_s"], dict(state["returns"])
+        print(f"  {spec.name}: resuming at step {loop.steps:,}", flush=True)
+    started = time.perf_counter()
+    wall = lambda: wall_before + time.perf_counter() - started  # noqa: E731
+
+    def results() -> dict:
+        return {"task": spec.task, "seed": spec.seed, "returns": returns, "wall_time_s": round(wall(), 1),
+                "eval_episodes": spec.eval_episodes, "agent": cfg.to_dict()}
+
+    next_save = (loop.steps // spec.save_every + 1) * spec.save_every
+    while loop.steps < budget:
+        result = loop.step()
+        if loop.steps in spec.checkpoints:
+            returns[str(loop.steps)] = statistics.mean(_episode_return(eval_env, agent) for _ in range(spec.eval_episodes))
+            _write_json(results_path, results())
+            print(f"  {spec.name} step {loop.steps:,}: return {returns[str(loop.steps)]:.0f} "
+                  f"({wall() / 60:.1f} min)", flush=True)
+        # At episode ends only: the next episode is then replayed from the saved generator.
+        if result.episode_over and (loop.steps >= next_save or loop.steps == budget):
+            checkpoint.save({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
+                             "env_random": env.random_state_before_reset, "eval_env_random": eval_env.random_state(),
+                             "step": loop.steps, "wall_time_s": wall(), "returns": returns}, out / "checkpoint.pt")
+            next_save = (loop.steps // spec.save_every + 1) * spec.save_every
+    return results()
+
+
+def _run_worker(args) -> dict:
+    spec, directory = args
+    import torch
+
+    torch.set_num_threads(1)  # one core per run; runs go side by side
+    return run(spec, directory)
+
+
+def table(directory: str | Path, tasks, checkpoints) -> str:
+    """Markdown: mean return over the seeds that reached each checkpoint, from the returns on disk."""
+    lines = ["| task | " + " | ".join(f"{c:,} steps" for c in checkpoints) + " | published DDPG at 500k (10 seeds) |",
+             "|---|" + "---:|" * len(checkpoints) + "---:|"]
+    for task in tasks:
+        found = [json.loads(p.read_text()) for p in sorted(Path(directory).glob(f"reacher-{task}-s*/returns.json"))]
+        cells = []
+        for c in checkpoints:
+            values = [r["returns"][str(c)] for r in found if str(c) in r["returns"]]
+            cells.append(f"{statistics.mean(values):.0f} ({len(values)} seeds)" if values else "–")
+        mean, std = PUBLISHED_500K[task]
+        lines.append(f"| reacher-{task} | " + " | ".join(cells) + f" | {mean} ± {std} |")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> None:
+    from benchmarks.sweep import run_cells
+
     parser = argparse.ArgumentParser(prog="python -m benchmarks.dmc_bridge", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=["easy", "hard"])
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--checkpoints", type=int, nargs="+", default=[100_000, 250_000, 500_000])
     parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--save-every", type=int, default=50_000, help="steps between resumable checkpoints")
+    parser.add_argument("--jobs", type=int, default=None, help="runs at once (default: the core count)")
+    parser.add_argument("--out", default=None, help="run directory (default runs/dmc_bridge[_quick])")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     if args.quick:
-        args.seeds, args.checkpoints, args.eval_episodes = 1, [5_000, 10_000], 2
+        args.seeds, args.checkpoints, args.eval_episodes, args.save_every = 1, [5_000, 10_000], 2, 5_000
+    out = Path(args.out or ("runs/dmc_bridge" + ("_quick" if args.quick else "")))
 
-    results = {task: [run(task, seed, args.checkpoints, args.eval_episodes) for seed in range(args.seeds)]
-               for task in args.tasks}
-    print(f"\nour DDPG (defaults, unchanged) on dm_control reacher; mean episode return over "
-          f"{args.seeds} seed(s), {args.eval_episodes} greedy episodes each\n")
-    print("| task | " + " | ".join(f"{c:,} steps" for c in args.checkpoints) + " | published DDPG at 500k (10 seeds) |")
-    print("|---|" + "---:|" * len(args.checkpoints) + "---:|")
-    for task, runs in results.items():
-        cells = [f"{statistics.mean(r[c] for r in runs):.0f}" for c in args.checkpoints]
-        mean, std = PUBLISHED_500K[task]
-        print(f"| reacher-{task} | " + " | ".join(cells) + f" | {mean} ± {std} |")
+    specs = [BridgeRun(task, seed, tuple(sorted(args.checkpoints)), args.eval_episodes, args.save_every)
+             for task in args.tasks for seed in range(args.seeds)]
+    started = time.perf_counter()
+    run_cells(specs, out, args.jobs, worker=_run_worker)
+    text = table(out, args.tasks, sorted(args.checkpoints))
+    (out / "table.md").write_text(text + "\n")
+    print(f"\nour DDPG (defaults, unchanged) on dm_control reacher; mean episode return over the seeds "
+          f"that reached each step, {args.eval_episodes} greedy episodes each; "
+          f"{(time.perf_counter() - started) / 60:.1f} min\n")
+    print(text)
+    print(f"\nwrote {out / 'table.md'}")
 
 
 if __name__ == "__main__":

@@ -55,17 +55,22 @@ def _run_cell(args) -> dict:
     return train(cfg, default_agent_config(cell.mode, **dict(cell.agent)), resume=resume, progress=False)
 
 
-def run_cells(cells: list[Cell], directory: str | Path, jobs: int | None = None) -> list[dict]:
-    """Run every unfinished cell, `jobs` at a time (default: the core count)."""
+def run_cells(cells: list, directory: str | Path, jobs: int | None = None, worker=None) -> list[dict]:
+    """Run every unfinished cell, `jobs` at a time (default: the core count).
+
+    `worker((cell, directory))` runs one cell and returns its summary; the default
+    trains an arm `Cell`. It must be a module-level function (workers are spawned).
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    worker = worker or _run_cell
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(cells)))
     work = [(cell, str(directory)) for cell in cells]
     if jobs == 1:
-        return [_run_cell(w) for w in work]
+        return [worker(w) for w in work]
     # spawn: a fresh interpreter per worker, nothing inherited from this process's MuJoCo or torch.
     with multiprocessing.get_context("spawn").Pool(jobs, maxtasksperchild=1) as pool:
-        return list(pool.imap(_run_cell, work))
+        return list(pool.imap(worker, work))
 
 
 def bootstrap_interval(values, confidence: float = 0.95, resamples: int = 10_000, seed: int = 0) -> tuple[float, float]:

@@ -1,0 +1,60 @@
+"""The dm_control bridge on tiny budgets: the adapter, exact resume, the table from partial results."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dm_control")
+
+from benchmarks.dmc_bridge import BridgeRun, DmControlEnv, run, table  # noqa: E402
+
+TINY = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 200),
+        ("buffer_size", 5000))
+
+
+def test_adapter_is_a_gymnasium_env_with_the_suite_time_limit():
+    env = DmControlEnv("reacher", "easy", seed=0)
+    obs, _ = env.reset()
+    assert obs.shape == env.observation_space.shape == (6,)
+    steps, truncated, terminated = 0, False, False
+    while not (truncated or terminated):
+        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert 0.0 <= reward <= 1.0
+        steps += 1
+    assert (steps, truncated, terminated) == (1000, True, False)
+
+
+def test_random_state_replays_the_next_episode():
+    env = DmControlEnv("reacher", "hard", seed=3)
+    env.reset()
+    saved = env.random_state()
+    first, _ = env.reset()
+    env.set_random_state(saved)
+    again, _ = env.reset()
+    np.testing.assert_array_equal(first, again)
+
+
+def test_a_cut_short_run_resumes_to_the_same_returns(tmp_path, capsys):
+    whole = run(BridgeRun("easy", 0, (1000, 2000), eval_episodes=1, save_every=1000, agent=TINY), tmp_path / "whole")
+    run(BridgeRun("easy", 0, (1000,), eval_episodes=1, save_every=1000, agent=TINY), tmp_path / "cut")
+    capsys.readouterr()
+    resumed = run(BridgeRun("easy", 0, (1000, 2000), eval_episodes=1, save_every=1000, agent=TINY), tmp_path / "cut")
+    assert "resuming at step 1,000" in capsys.readouterr().out  # not trained again from scratch
+    assert set(whole["returns"]) == {"1000", "2000"}
+    assert resumed["returns"] == whole["returns"]
+    # A finished run is read back, not trained again.
+    again = run(BridgeRun("easy", 0, (1000, 2000), eval_episodes=1, save_every=1000, agent=TINY), tmp_path / "cut")
+    assert again == json.loads((tmp_path / "cut" / "reacher-easy-s0" / "returns.json").read_text())
+
+
+def test_table_averages_the_seeds_that_reached_each_step(tmp_path):
+    for seed, returns in enumerate([{"100": 500.0, "200": 900.0}, {"100": 300.0}]):
+        d = tmp_path / f"reacher-easy-s{seed}"
+        d.mkdir()
+        (d / "returns.json").write_text(json.dumps({"returns": returns}))
+    text = table(tmp_path, ["easy", "hard"], [100, 200, 300])
+    lines = text.splitlines()
+    assert len(lines) == 4
+    assert lines[2] == "| reacher-easy | 400 (2 seeds) | 900 (1 seeds) | – | 964 ± 12 |"
+    assert lines[3] == "| reacher-hard | – | – | – | 974 ± 16 |"
