@@ -20,6 +20,10 @@ class DDPGConfig:
     """Adam learning rate of the actor"""
     critic_lr: float = 1e-3
     """Adam learning rate of the critic"""
+    actor_lr_final: float | None = None
+    """actor learning rate reached after actor_lr_decay_updates (None: no decay)"""
+    actor_lr_decay_updates: int = 0
+    """updates over which the actor learning rate moves linearly from actor_lr to actor_lr_final"""
     batch_size: int = 256
     """minibatch size sampled from the replay buffer per update"""
     buffer_size: int = 1_000_000

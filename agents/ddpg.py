@@ -124,6 +124,9 @@ class DDPG:
         self.critic_optim.step()
 
         if self.num_updates % cfg.policy_delay == 0:
+            if cfg.actor_lr_final is not None:
+                for group in self.actor_optim.param_groups:
+                    group["lr"] = self.actor_lr()
             action = self.actor(obs)
             actor_loss = -self.critic(obs, action).mean()
             if cfg.action_l2 > 0:
@@ -145,6 +148,15 @@ class DDPG:
         return {"critic_loss": critic_loss.item(),
                 "actor_loss": self._last_actor_loss,
                 "q_mean": q.mean().item()}
+
+    def actor_lr(self) -> float:
+        """The actor learning rate for the next update, on the linear decay if one is set."""
+        cfg = self.config
+        if cfg.actor_lr_final is None:
+            return cfg.actor_lr
+        if self.num_updates >= cfg.actor_lr_decay_updates:
+            return cfg.actor_lr_final
+        return cfg.actor_lr + self.num_updates / cfg.actor_lr_decay_updates * (cfg.actor_lr_final - cfg.actor_lr)
 
     @torch.no_grad()
     def soft_update(self, tau: float) -> None:

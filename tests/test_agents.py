@@ -492,3 +492,17 @@ def test_random_eps_replaces_that_share_of_exploring_actions_with_uniform_ones()
     replaced = np.any(acts != greedy, axis=1).mean()
     assert replaced == pytest.approx(0.25, abs=0.03)
     assert np.all(quarter.act(obs, explore=False) == greedy)
+
+
+def test_actor_learning_rate_decays_linearly_then_stays():
+    agent = make_agent(actor_lr=1e-3, actor_lr_final=1e-4, actor_lr_decay_updates=10)
+    batch = random_batch()
+    seen = []
+    for _ in range(15):
+        agent.update(batch)
+        seen.append(agent.actor_optim.param_groups[0]["lr"])
+    # The update that starts at num_updates = k uses the rate for k.
+    np.testing.assert_allclose(seen[:11], 1e-3 + np.arange(11) / 10 * (1e-4 - 1e-3), rtol=1e-12)
+    assert seen[11:] == [1e-4] * 4
+    assert agent.critic_optim.param_groups[0]["lr"] == 1e-3  # the critic keeps its rate
+    assert make_agent().actor_lr() == DDPGConfig().actor_lr  # no decay by default
