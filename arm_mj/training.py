@@ -31,10 +31,10 @@ DEFAULT_STEPS = {
 
 MODE_AGENT_DEFAULTS: dict[str, dict] = {
     # The kinematic arm's action is a joint displacement, so an actor that keeps
-    # chasing a flat critic on the goal chatters off it, or presses a joint on
-    # its limit; the DDPG paper's slower actor (1e-4) held 99% against 90%
-    # (2-link, seed 1, benchmarks/RESULTS.md).
-    "kinematic": {"actor_lr": 1e-4},
+    # chasing a flat critic on the goal chatters off it, or presses a folded joint
+    # on its stop. Decaying the actor's rate to the DDPG paper's 1e-4 lets the
+    # policy settle (benchmarks/RESULTS.md, "The kinematic arm").
+    "kinematic": {"actor_lr_final": 1e-4, "actor_lr_decay_updates": 60_000},
 }
 """DDPGConfig fields the plain command sets per actuator mode, under any the user gives"""
 

@@ -23,10 +23,11 @@ SEED_FAITHFUL = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
     ("actor_hidden", (300,)), ("critic_hidden", (300,)), ("batch_size", 32), ("buffer_size", 30_000),
     ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False), ("actor_lr", 1e-3), ("critic_lr", 1e-3),
+    ("actor_lr_final", None),
 )
 """the tutorial's DDPG: no exploration noise, done never masked, learning once 30,000 transitions
 are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32; both learning rates
-pinned at 1e-3 so the row does not take the kinematic mode's actor_lr default"""
+pinned at 1e-3, with no decay, so the row does not take the kinematic mode's defaults"""
 
 
 def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool) -> list[Cell]:

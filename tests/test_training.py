@@ -145,19 +145,20 @@ def test_the_kinematic_mode_default_actor_lr_and_user_overrides():
     from agents import DDPGConfig
     from arm_mj.training import default_agent_config
 
-    assert default_agent_config("kinematic").actor_lr == 1e-4
-    assert default_agent_config("kinematic", actor_lr=3e-4).actor_lr == 3e-4
+    kinematic = default_agent_config("kinematic")
+    assert (kinematic.actor_lr, kinematic.actor_lr_final, kinematic.actor_lr_decay_updates) == (1e-3, 1e-4, 60_000)
+    assert default_agent_config("kinematic", actor_lr_final=3e-4).actor_lr_final == 3e-4
     assert default_agent_config("torque") == DDPGConfig()
     assert default_agent_config("position") == DDPGConfig()
 
 
-@pytest.mark.parametrize("extra, expected", [((), 1e-4), (("--actor-lr", "0.001"), 1e-3)])
+@pytest.mark.parametrize("extra, expected", [((), 1e-4), (("--actor-lr-final", "0.0005"), 5e-4)])
 def test_train_cli_applies_the_mode_default_under_the_user_s_flag(tmp_path, extra, expected):
     out = tmp_path / "run"
     result = _train(["--model", "two_link", "--mode", "kinematic", "--total-steps", "50", "--eval-every", "50",
                      "--out", str(out), *TINY, *extra], timeout=300)
     assert result.returncode == 0, result.stderr
-    assert json.loads((out / "config.json").read_text())["agent"]["actor_lr"] == expected
+    assert json.loads((out / "config.json").read_text())["agent"]["actor_lr_final"] == expected
 
 
 def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
@@ -167,5 +168,5 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
     cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=False, seed_row=True)
     faithful = next(c for c in cells if c.label.startswith("seed-faithful"))
     ours = next(c for c in cells if c.label.startswith("ours"))
-    assert default_agent_config(faithful.mode, **dict(faithful.agent)).actor_lr == 1e-3
-    assert default_agent_config(ours.mode, **dict(ours.agent)).actor_lr == 1e-4
+    assert default_agent_config(faithful.mode, **dict(faithful.agent)).actor_lr_final is None
+    assert default_agent_config(ours.mode, **dict(ours.agent)).actor_lr_final == 1e-4
