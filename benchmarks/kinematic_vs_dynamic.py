@@ -14,6 +14,7 @@ curve per cell into the output directory, and prints the table.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 
@@ -55,12 +56,25 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="3,000-step cells and 10 held-out goals: a smoke check")
     parser.add_argument("--no-seed-row", action="store_true", help="skip the seed-faithful comparison rows")
     parser.add_argument("--out", default=None, help="sweep directory (default runs/kinematic_vs_dynamic[_quick])")
+    parser.add_argument("--table-only", action="store_true",
+                        help="train nothing: tabulate the finished cells and list the unfinished ones")
     args = parser.parse_args(argv)
 
     out = Path(args.out or ("runs/kinematic_vs_dynamic" + ("_quick" if args.quick else "")))
     cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_seed_row)
     started = time.perf_counter()
-    summaries = run_cells(cells, out, args.jobs)
+    if args.table_only:
+        finished = [c for c in cells if (out / c.name / "summary.json").is_file()]
+        missing = [c.name for c in cells if c not in finished]
+        if not finished:
+            print(f"no finished cells in {out}: run without --table-only first")
+            return 1
+        if missing:
+            print(f"{len(missing)} of {len(cells)} cells not finished, left out: {', '.join(missing)}\n")
+        cells = finished
+        summaries = [json.loads((out / c.name / "summary.json").read_text()) for c in cells]
+    else:
+        summaries = run_cells(cells, out, args.jobs)
     table = aggregate(cells, summaries)
     text = markdown(table)
     (out / "table.md").write_text(text + "\n")

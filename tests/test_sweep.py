@@ -52,3 +52,19 @@ def test_sweep_runs_resumes_and_never_reruns_a_finished_cell(tmp_path):
     assert finished.stat().st_mtime_ns == stamp  # read back, not retrained
     assert again[1]["final_eval"] == first[1]["final_eval"]
     assert json.loads((tmp_path / cells[1].name / "summary.json").read_text())["total_steps"] == 400
+
+
+def test_table_only_tabulates_finished_cells_and_names_the_rest(tmp_path, capsys):
+    from benchmarks.kinematic_vs_dynamic import main
+
+    out = tmp_path / "sweep"
+    for name, success in (("two_link-kinematic-s0", 1.0), ("two_link-kinematic-s1", 0.9)):
+        (out / name).mkdir(parents=True)
+        (out / name / "summary.json").write_text(json.dumps(_summary(success, 800)))
+    args = ["--models", "two_link", "--modes", "kinematic", "--seeds", "3", "--no-seed-row", "--out", str(out)]
+    assert main([*args, "--table-only"]) == 0
+    printed = capsys.readouterr().out
+    assert "1 of 3 cells not finished, left out: two_link-kinematic-s2" in printed
+    assert "| two_link kinematic | 2 | 1,000 | 95% [" in (out / "table.md").read_text()
+    assert not (out / "two_link-kinematic-s2").exists()  # nothing was trained
+    assert main(["--models", "three_link", "--modes", "torque", "--out", str(out), "--table-only"]) == 1
