@@ -166,7 +166,8 @@ def plot_curves(cells: list[Cell], directory: Path) -> list[Path]:
         ax.set_ylabel("held-out success (%)")
         ax.set_title(row)
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right")
+        if ax.lines:  # cells without an eval.csv draw nothing
+            ax.legend(loc="lower right")
         fig.tight_layout()
         written.append(directory / f"curve_{row.replace(' ', '_')}.png")
         fig.savefig(written[-1], dpi=100)
