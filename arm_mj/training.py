@@ -30,11 +30,13 @@ DEFAULT_STEPS = {
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches)"""
 
 MODE_AGENT_DEFAULTS: dict[str, dict] = {
-    # The kinematic arm's action is a joint displacement, so an actor that keeps
-    # chasing a flat critic on the goal chatters off it, or presses a folded joint
-    # on its stop. Decaying the actor's rate to the DDPG paper's 1e-4 lets the
-    # policy settle (benchmarks/RESULTS.md, "The kinematic arm").
-    "kinematic": {"actor_lr_final": 1e-4, "actor_lr_decay_updates": 60_000},
+    # The kinematic arm's action is a joint displacement. An actor that keeps
+    # chasing a flat critic on the goal chatters off it: its rate decays to the
+    # DDPG paper's 1e-4. A policy pressing a folded joint on its stop never sees
+    # what unfolding does, as Gaussian noise around a saturated action stays on
+    # that side: one exploring step in ten is uniform (benchmarks/RESULTS.md,
+    # "The kinematic arm").
+    "kinematic": {"actor_lr_final": 1e-4, "actor_lr_decay_updates": 60_000, "random_eps": 0.1},
 }
 """DDPGConfig fields the plain command sets per actuator mode, under any the user gives"""
 

@@ -24,7 +24,7 @@ SEED_FAITHFUL = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
     ("actor_hidden", (300,)), ("critic_hidden", (300,)), ("batch_size", 32), ("buffer_size", 30_000),
     ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False), ("actor_lr", 1e-3), ("critic_lr", 1e-3),
-    ("actor_lr_final", None),
+    ("actor_lr_final", None), ("random_eps", 0.0),
 )
 """the tutorial's DDPG: no exploration noise, done never masked, learning once 30,000 transitions
 are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32; both learning rates

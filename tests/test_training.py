@@ -147,6 +147,7 @@ def test_the_kinematic_mode_default_actor_lr_and_user_overrides():
 
     kinematic = default_agent_config("kinematic")
     assert (kinematic.actor_lr, kinematic.actor_lr_final, kinematic.actor_lr_decay_updates) == (1e-3, 1e-4, 60_000)
+    assert kinematic.random_eps == 0.1
     assert default_agent_config("kinematic", actor_lr_final=3e-4).actor_lr_final == 3e-4
     assert default_agent_config("torque") == DDPGConfig()
     assert default_agent_config("position") == DDPGConfig()
@@ -168,5 +169,6 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
     cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=False, seed_row=True)
     faithful = next(c for c in cells if c.label.startswith("seed-faithful"))
     ours = next(c for c in cells if c.label.startswith("ours"))
-    assert default_agent_config(faithful.mode, **dict(faithful.agent)).actor_lr_final is None
+    faithful_cfg = default_agent_config(faithful.mode, **dict(faithful.agent))
+    assert faithful_cfg.actor_lr_final is None and faithful_cfg.random_eps == 0.0
     assert default_agent_config(ours.mode, **dict(ours.agent)).actor_lr_final == 1e-4
