@@ -1,10 +1,14 @@
 """What a policy does with the seeds' `square` goals, part of which no arm can reach.
 
-    python -m benchmarks.unreachable --checkpoint RUN_DIR [--episodes 200]
+    python -m benchmarks.unreachable --checkpoint RUN_DIR [RUN_DIR ...] [--episodes 200]
 
-For goals beyond the reach R, the best a finger can do is the closest reachable
-point, R along the line to the goal: the excess distance (final distance minus
-|goal| - R) is ~0 when the arm points straight at the goal, as the tutorial's did.
+Square goals are uniform over the square of side 2R around the base, as the
+tutorial drew them: the corners lie beyond the reach R, and a small disc
+around the base is inside the hole the joint stops leave (radius r_min). For
+an unreachable goal the best a finger can do is the closest reachable point,
+on the line from the base to the goal, at R or at r_min. The excess distance
+(final distance minus the distance from the goal to that point) is ~0 when the
+arm points straight at the goal, as the tutorial's did.
 """
 
 from __future__ import annotations
@@ -17,47 +21,65 @@ from arm_mj.evaluation import EVAL_SEED
 
 
 def analyse(env, policy, episodes: int) -> dict:
+    """Success on the reachable goals, and the excess distance on the unreachable ones."""
     from arm_mj.evaluation import run_episode
 
-    reach = env.unwrapped.task.reach
-    reachable, unreachable = [], []
+    task = env.unwrapped.task
+    reach, hole = task.reach, task.r_min
+    reachable, beyond, inside_hole = [], [], []
     for i in range(episodes):
         result = run_episode(env, policy, EVAL_SEED + i)
-        goal_radius = float(np.linalg.norm(env.unwrapped.physics.target()))
-        if goal_radius > reach:
-            unreachable.append(result.final_distance - (goal_radius - reach))
+        radius = float(np.linalg.norm(env.unwrapped.physics.target()))
+        if radius > reach:
+            beyond.append(result.final_distance - (radius - reach))
+        elif radius < hole:
+            inside_hole.append(result.final_distance - (hole - radius))
         else:
             reachable.append(result.success)
+    unreachable = beyond + inside_hole
     return {
         "episodes": episodes,
         "unreachable_share": len(unreachable) / episodes,
+        "beyond_reach_share": len(beyond) / episodes,
+        "inside_hole_share": len(inside_hole) / episodes,
         "success_on_reachable": float(np.mean(reachable)) if reachable else None,
         "unreachable_excess_distance_median_m": float(np.median(unreachable)) if unreachable else None,
         "unreachable_excess_distance_p90_m": float(np.quantile(unreachable, 0.9)) if unreachable else None,
     }
 
 
+def _pct(x) -> str:
+    return "–" if x is None else f"{100 * x:.0f}%"
+
+
+def _cm(x) -> str:
+    return "–" if x is None else f"{100 * x:.2f}"
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.unreachable", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoint", required=True)
+    parser.add_argument("--checkpoint", required=True, nargs="+", help="run directories or checkpoint files")
     parser.add_argument("--episodes", type=int, default=200)
     args = parser.parse_args(argv)
     from arm_mj.evaluate import load_policy
+    from arm_mj.gym_env import make_env
 
-    policy, env, cfg = load_policy(args.checkpoint)
-    if cfg.goal_mode != "square":
-        print(f"note: {args.checkpoint} trained on {cfg.goal_mode} goals; evaluating it on square goals")
-        from arm_mj.gym_env import make_env
-
-        env = make_env(cfg.model, cfg.mode, goal_mode="square")
-    report = analyse(env, policy, args.episodes)
-    print("| checkpoint | unreachable goals | success on reachable goals | excess distance on unreachable, "
-          "median / 90th pct (cm) |")
+    print("| checkpoint | unreachable goals (beyond R / in the hole) | success on reachable goals | "
+          "excess distance on unreachable, median / 90th pct (cm) |")
     print("|---|---:|---:|---:|")
-    print(f"| {args.checkpoint} | {100 * report['unreachable_share']:.0f}% | "
-          f"{100 * report['success_on_reachable']:.0f}% | {100 * report['unreachable_excess_distance_median_m']:.2f} / "
-          f"{100 * report['unreachable_excess_distance_p90_m']:.2f} |")
+    for path in args.checkpoint:
+        policy, env, cfg = load_policy(path)
+        if cfg.goal_mode != "square":
+            env.close()
+            env = make_env(cfg.model, cfg.mode, goal_mode="square")
+            path = f"{path} (trained on {cfg.goal_mode} goals)"
+        r = analyse(env, policy, args.episodes)
+        env.close()
+        print(f"| {path} | {_pct(r['unreachable_share'])} ({_pct(r['beyond_reach_share'])} / "
+              f"{_pct(r['inside_hole_share'])}) | {_pct(r['success_on_reachable'])} | "
+              f"{_cm(r['unreachable_excess_distance_median_m'])} / {_cm(r['unreachable_excess_distance_p90_m'])} |",
+              flush=True)
 
 
 if __name__ == "__main__":

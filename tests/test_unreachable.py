@@ -1,0 +1,47 @@
+"""The unreachable-goal report against an analytic pointing policy and a do-nothing one."""
+
+import numpy as np
+import pytest
+
+from arm_mj.gym_env import make_env
+from benchmarks.unreachable import analyse
+
+
+def pointing_policy(env):
+    """Two-link inverse kinematics, clipped to the elbow's stop: on an unreachable goal
+    the finger ends at the closest reachable point, on the line from the base to the goal."""
+    physics, link = env.unwrapped.physics, env.unwrapped.task.reach / 2
+    elbow_max = physics._high[1]
+
+    def policy(obs):
+        goal = physics.target()
+        radius = np.linalg.norm(goal)
+        elbow = min(2 * np.arccos(np.clip(radius / (2 * link), 0.0, 1.0)), elbow_max)
+        shoulder = np.arctan2(goal[1], goal[0]) - elbow / 2
+        error = np.array([shoulder, elbow]) - physics.joint_angles()
+        error[0] = (error[0] + np.pi) % (2 * np.pi) - np.pi
+        return np.clip(error / 0.1, -1.0, 1.0).astype(np.float32)  # angle += action * 0.1 s
+
+    return policy
+
+
+@pytest.fixture
+def env():
+    env = make_env("two_link", "kinematic", goal_mode="square")
+    yield env
+    env.close()
+
+
+def test_a_pointing_arm_has_no_excess_distance_and_holds_every_reachable_goal(env):
+    report = analyse(env, pointing_policy(env), episodes=40)
+    assert 0.1 < report["unreachable_share"] < 0.4  # 1 - pi/4 beyond R, plus the small hole
+    assert report["unreachable_share"] == pytest.approx(report["beyond_reach_share"] + report["inside_hole_share"])
+    assert report["success_on_reachable"] == 1.0
+    assert abs(report["unreachable_excess_distance_median_m"]) < 1e-3
+    assert abs(report["unreachable_excess_distance_p90_m"]) < 1e-3
+
+
+def test_an_arm_that_does_nothing_is_far_from_the_closest_reachable_point(env):
+    report = analyse(env, lambda obs: np.zeros(2, np.float32), episodes=40)
+    assert report["success_on_reachable"] < 0.2
+    assert report["unreachable_excess_distance_median_m"] > 0.02
