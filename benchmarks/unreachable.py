@@ -8,7 +8,8 @@ around the base is inside the hole the joint stops leave (radius r_min). For
 an unreachable goal the best a finger can do is the closest reachable point,
 on the line from the base to the goal, at R or at r_min. The excess distance
 (final distance minus the distance from the goal to that point) is ~0 when the
-arm points straight at the goal, as the tutorial's did.
+arm points straight at the goal, as the tutorial's did. A goal point out of
+reach can still be held: the finger only has to be inside its 4 cm square.
 """
 
 from __future__ import annotations
@@ -26,14 +27,16 @@ def analyse(env, policy, episodes: int) -> dict:
 
     task = env.unwrapped.task
     reach, hole = task.reach, task.r_min
-    reachable, beyond, inside_hole = [], [], []
+    reachable, beyond, inside_hole, touched = [], [], [], []
     for i in range(episodes):
         result = run_episode(env, policy, EVAL_SEED + i)
         radius = float(np.linalg.norm(env.unwrapped.physics.target()))
         if radius > reach:
             beyond.append(result.final_distance - (radius - reach))
+            touched.append(result.success)
         elif radius < hole:
             inside_hole.append(result.final_distance - (hole - radius))
+            touched.append(result.success)
         else:
             reachable.append(result.success)
     unreachable = beyond + inside_hole
@@ -43,6 +46,8 @@ def analyse(env, policy, episodes: int) -> dict:
         "beyond_reach_share": len(beyond) / episodes,
         "inside_hole_share": len(inside_hole) / episodes,
         "success_on_reachable": float(np.mean(reachable)) if reachable else None,
+        # A goal point out of reach can still have part of its 4 cm square within reach.
+        "success_on_unreachable": float(np.mean(touched)) if touched else None,
         "unreachable_excess_distance_median_m": float(np.median(unreachable)) if unreachable else None,
         "unreachable_excess_distance_p90_m": float(np.quantile(unreachable, 0.9)) if unreachable else None,
     }
@@ -65,9 +70,9 @@ def main(argv=None) -> None:
     from arm_mj.evaluate import load_policy
     from arm_mj.gym_env import make_env
 
-    print("| checkpoint | unreachable goals (beyond R / in the hole) | success on reachable goals | "
-          "excess distance on unreachable, median / 90th pct (cm) |")
-    print("|---|---:|---:|---:|")
+    print("| checkpoint | unreachable goal points (beyond R / in the hole) | success on reachable | "
+          "success on unreachable (square partly in reach) | excess distance on unreachable, median / 90th pct (cm) |")
+    print("|---|---:|---:|---:|---:|")
     for path in args.checkpoint:
         policy, env, cfg = load_policy(path)
         if cfg.goal_mode != "square":
@@ -77,7 +82,7 @@ def main(argv=None) -> None:
         r = analyse(env, policy, args.episodes)
         env.close()
         print(f"| {path} | {_pct(r['unreachable_share'])} ({_pct(r['beyond_reach_share'])} / "
-              f"{_pct(r['inside_hole_share'])}) | {_pct(r['success_on_reachable'])} | "
+              f"{_pct(r['inside_hole_share'])}) | {_pct(r['success_on_reachable'])} | {_pct(r['success_on_unreachable'])} | "
               f"{_cm(r['unreachable_excess_distance_median_m'])} / {_cm(r['unreachable_excess_distance_p90_m'])} |",
               flush=True)
 

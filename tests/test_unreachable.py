@@ -37,6 +37,7 @@ def test_a_pointing_arm_has_no_excess_distance_and_holds_every_reachable_goal(en
     assert 0.1 < report["unreachable_share"] < 0.4  # 1 - pi/4 beyond R, plus the small hole
     assert report["unreachable_share"] == pytest.approx(report["beyond_reach_share"] + report["inside_hole_share"])
     assert report["success_on_reachable"] == 1.0
+    assert 0.0 < report["success_on_unreachable"] < 1.0  # squares just beyond R are still touched
     assert abs(report["unreachable_excess_distance_median_m"]) < 1e-3
     assert abs(report["unreachable_excess_distance_p90_m"]) < 1e-3
 
