@@ -53,6 +53,24 @@ def analyse(env, policy, episodes: int) -> dict:
     }
 
 
+def pointing_policy(env):
+    """Two-link inverse kinematics, clipped to the elbow's stop: on an unreachable goal
+    the finger ends at the closest reachable point, on the line from the base to the goal."""
+    physics, link = env.unwrapped.physics, env.unwrapped.task.reach / 2
+    elbow_max = physics._high[1]
+
+    def policy(obs):
+        goal = physics.target()
+        radius = np.linalg.norm(goal)
+        elbow = min(2 * np.arccos(np.clip(radius / (2 * link), 0.0, 1.0)), elbow_max)
+        shoulder = np.arctan2(goal[1], goal[0]) - elbow / 2
+        error = np.array([shoulder, elbow]) - physics.joint_angles()
+        error[0] = (error[0] + np.pi) % (2 * np.pi) - np.pi
+        return np.clip(error / 0.1, -1.0, 1.0).astype(np.float32)  # angle += action * 0.1 s
+
+    return policy
+
+
 def _pct(x) -> str:
     return "–" if x is None else f"{100 * x:.0f}%"
 
@@ -64,7 +82,9 @@ def _cm(x) -> str:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.unreachable", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoint", required=True, nargs="+", help="run directories or checkpoint files")
+    parser.add_argument("--checkpoint", nargs="+", default=[], help="run directories or checkpoint files")
+    parser.add_argument("--pointing", action="store_true",
+                        help="add a row for the analytic 2-link pointing policy (inverse kinematics), the reference")
     parser.add_argument("--episodes", type=int, default=200)
     args = parser.parse_args(argv)
     from arm_mj.evaluate import load_policy
@@ -73,18 +93,29 @@ def main(argv=None) -> None:
     print("| checkpoint | unreachable goal points (beyond R / in the hole) | success on reachable | "
           "success on unreachable (square partly in reach) | excess distance on unreachable, median / 90th pct (cm) |")
     print("|---|---:|---:|---:|---:|")
-    for path in args.checkpoint:
+    if not args.checkpoint and not args.pointing:
+        parser.error("give --checkpoint RUN_DIR ... and/or --pointing")
+    rows = [(path, None) for path in args.checkpoint] + ([("pointing", "pointing")] if args.pointing else [])
+    for path, kind in rows:
+        if kind == "pointing":
+            env = make_env("two_link", "kinematic", goal_mode="square")
+            _row("analytic pointing policy, two_link kinematic", analyse(env, pointing_policy(env), args.episodes))
+            env.close()
+            continue
         policy, env, cfg = load_policy(path)
         if cfg.goal_mode != "square":
             env.close()
             env = make_env(cfg.model, cfg.mode, goal_mode="square")
             path = f"{path} (trained on {cfg.goal_mode} goals)"
-        r = analyse(env, policy, args.episodes)
+        _row(path, analyse(env, policy, args.episodes))
         env.close()
-        print(f"| {path} | {_pct(r['unreachable_share'])} ({_pct(r['beyond_reach_share'])} / "
-              f"{_pct(r['inside_hole_share'])}) | {_pct(r['success_on_reachable'])} | {_pct(r['success_on_unreachable'])} | "
-              f"{_cm(r['unreachable_excess_distance_median_m'])} / {_cm(r['unreachable_excess_distance_p90_m'])} |",
-              flush=True)
+
+
+def _row(name: str, r: dict) -> None:
+    print(f"| {name} | {_pct(r['unreachable_share'])} ({_pct(r['beyond_reach_share'])} / "
+          f"{_pct(r['inside_hole_share'])}) | {_pct(r['success_on_reachable'])} | {_pct(r['success_on_unreachable'])} | "
+          f"{_cm(r['unreachable_excess_distance_median_m'])} / {_cm(r['unreachable_excess_distance_p90_m'])} |",
+          flush=True)
 
 
 if __name__ == "__main__":

@@ -4,25 +4,7 @@ import numpy as np
 import pytest
 
 from arm_mj.gym_env import make_env
-from benchmarks.unreachable import analyse
-
-
-def pointing_policy(env):
-    """Two-link inverse kinematics, clipped to the elbow's stop: on an unreachable goal
-    the finger ends at the closest reachable point, on the line from the base to the goal."""
-    physics, link = env.unwrapped.physics, env.unwrapped.task.reach / 2
-    elbow_max = physics._high[1]
-
-    def policy(obs):
-        goal = physics.target()
-        radius = np.linalg.norm(goal)
-        elbow = min(2 * np.arccos(np.clip(radius / (2 * link), 0.0, 1.0)), elbow_max)
-        shoulder = np.arctan2(goal[1], goal[0]) - elbow / 2
-        error = np.array([shoulder, elbow]) - physics.joint_angles()
-        error[0] = (error[0] + np.pi) % (2 * np.pi) - np.pi
-        return np.clip(error / 0.1, -1.0, 1.0).astype(np.float32)  # angle += action * 0.1 s
-
-    return policy
+from benchmarks.unreachable import analyse, pointing_policy
 
 
 @pytest.fixture
