@@ -87,14 +87,14 @@ def main(argv=None) -> None:
                         help="add a row for the analytic 2-link pointing policy (inverse kinematics), the reference")
     parser.add_argument("--episodes", type=int, default=200)
     args = parser.parse_args(argv)
+    if not args.checkpoint and not args.pointing:
+        parser.error("give --checkpoint RUN_DIR ... and/or --pointing")
     from arm_mj.evaluate import load_policy
     from arm_mj.gym_env import make_env
 
     print("| checkpoint | unreachable goal points (beyond R / in the hole) | success on reachable | "
           "success on unreachable (square partly in reach) | excess distance on unreachable, median / 90th pct (cm) |")
     print("|---|---:|---:|---:|---:|")
-    if not args.checkpoint and not args.pointing:
-        parser.error("give --checkpoint RUN_DIR ... and/or --pointing")
     rows = [(path, None) for path in args.checkpoint] + ([("pointing", "pointing")] if args.pointing else [])
     for path, kind in rows:
         if kind == "pointing":
