@@ -150,7 +150,10 @@ class DDPG:
                 "q_mean": q.mean().item()}
 
     def actor_lr(self) -> float:
-        """The actor learning rate for the next update, on the linear decay if one is set."""
+        """The actor learning rate for the next update, on the linear decay if one is set.
+
+        A function of num_updates rather than a torch LR scheduler: it holds no state of
+        its own, so a resumed run is on the same rate without saving a scheduler."""
         cfg = self.config
         if cfg.actor_lr_final is None:
             return cfg.actor_lr

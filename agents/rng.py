@@ -1,4 +1,8 @@
-"""numpy Generator state <-> plain python, so checkpoints load with weights_only=True."""
+"""numpy generator state <-> plain python, so checkpoints load with weights_only=True.
+
+Both kinds are handled: `np.random.Generator` (ours) and the legacy
+`np.random.RandomState` (dm_control's tasks draw from one).
+"""
 from __future__ import annotations
 
 import copy
@@ -6,14 +10,19 @@ import copy
 import numpy as np
 
 
-def get_rng_state(rng: np.random.Generator) -> dict:
+def get_rng_state(rng: np.random.Generator | np.random.RandomState) -> dict:
+    if isinstance(rng, np.random.RandomState):
+        return _to_python(rng.get_state(legacy=False))
     # bit_generator.state is already dicts/str/int for PCG64 (the default); deepcopy
     # so later draws cannot mutate a saved checkpoint dict.
     state = copy.deepcopy(rng.bit_generator.state)
     return _to_python(state)
 
 
-def set_rng_state(rng: np.random.Generator, state: dict) -> None:
+def set_rng_state(rng: np.random.Generator | np.random.RandomState, state: dict) -> None:
+    if isinstance(rng, np.random.RandomState):
+        rng.set_state(copy.deepcopy(state))
+        return
     if state["bit_generator"] != type(rng.bit_generator).__name__:
         raise ValueError(f"rng state is for {state['bit_generator']}, "
                          f"generator is {type(rng.bit_generator).__name__}")

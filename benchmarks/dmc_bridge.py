@@ -52,12 +52,14 @@ class DmControlEnv(gym.Env):
 
     def random_state(self) -> dict:
         """The suite task's generator, the only randomness of an episode, as plain python."""
-        from agents.rng import _to_python
+        from agents.rng import get_rng_state
 
-        return _to_python(self._env.task.random.get_state(legacy=False))
+        return get_rng_state(self._env.task.random)
 
     def set_random_state(self, state: dict) -> None:
-        self._env.task.random.set_state(state)
+        from agents.rng import set_rng_state
+
+        set_rng_state(self._env.task.random, state)
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)

@@ -14,21 +14,19 @@ curve per cell into the output directory, and prints the table.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
-from benchmarks.sweep import Cell, aggregate, markdown, plot_curves, run_cells, write_csv
+from benchmarks.sweep import Cell, aggregate, finished_summary, markdown, plot_curves, run_cells, write_csv
 
 SEED_FAITHFUL = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
     ("actor_hidden", (300,)), ("critic_hidden", (300,)), ("batch_size", 32), ("buffer_size", 30_000),
-    ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False), ("actor_lr", 1e-3), ("critic_lr", 1e-3),
-    ("actor_lr_final", None), ("random_eps", 0.0),
+    ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False),
 )
 """the tutorial's DDPG: no exploration noise, done never masked, learning once 30,000 transitions
-are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32; both learning rates
-pinned at 1e-3, with no decay, so the row does not take the kinematic mode's defaults"""
+are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32; its cells leave out the
+kinematic mode's defaults, so both learning rates stay at DDPGConfig's 1e-3, with no decay"""
 
 
 def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool) -> list[Cell]:
@@ -40,7 +38,7 @@ def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool) -> list[Ce
         agent = SEED_FAITHFUL if not quick else tuple((k, 1000 if k in ("learning_starts", "buffer_size") else v)
                                                       for k, v in SEED_FAITHFUL)
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="seed-faithful two_link kinematic",
-                       agent=agent, eval_episodes=episodes) for seed in range(seeds)]
+                       agent=agent, eval_episodes=episodes, mode_defaults=False) for seed in range(seeds)]
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="ours two_link kinematic square",
                        eval_episodes=episodes) for seed in range(seeds)]
     return cells
@@ -64,15 +62,15 @@ def main(argv=None) -> int:
     cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_seed_row)
     started = time.perf_counter()
     if args.table_only:
-        finished = [c for c in cells if (out / c.name / "summary.json").is_file()]
-        missing = [c.name for c in cells if c not in finished]
-        if not finished:
+        found = [(c, finished_summary(c, out)) for c in cells]
+        missing = [c.name for c, summary in found if summary is None]
+        if len(missing) == len(cells):
             print(f"no finished cells in {out}: run without --table-only first")
             return 1
         if missing:
             print(f"{len(missing)} of {len(cells)} cells not finished, left out: {', '.join(missing)}\n")
-        cells = finished
-        summaries = [json.loads((out / c.name / "summary.json").read_text()) for c in cells]
+        cells = [c for c, summary in found if summary is not None]
+        summaries = [summary for _, summary in found if summary is not None]
     else:
         summaries = run_cells(cells, out, args.jobs)
     table = aggregate(cells, summaries)

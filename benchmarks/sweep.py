@@ -28,6 +28,8 @@ class Cell:
     agent: tuple = ()
     """DDPGConfig overrides as (name, value) pairs"""
     eval_episodes: int = 100
+    mode_defaults: bool = True
+    """apply the plain command's per-mode agent defaults under `agent` (False: DDPGConfig's own)"""
 
     @property
     def row(self) -> str:
@@ -37,6 +39,19 @@ class Cell:
     def name(self) -> str:
         return f"{self.row.replace(' ', '-')}-s{self.seed}"
 
+    def agent_config(self):
+        from agents import DDPGConfig
+        from arm_mj.training import default_agent_config
+
+        overrides = dict(self.agent)
+        return default_agent_config(self.mode, **overrides) if self.mode_defaults else DDPGConfig(**overrides)
+
+
+def finished_summary(cell: Cell, directory: str | Path) -> dict | None:
+    """The summary of a finished cell (its summary.json), None while it is unfinished."""
+    path = Path(directory) / cell.name / "summary.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
 
 def _run_cell(args) -> dict:
     cell, directory = args
@@ -44,15 +59,16 @@ def _run_cell(args) -> dict:
 
     # One core per cell: cells run side by side, up to the core count.
     torch.set_num_threads(1)
-    from arm_mj.training import TrainConfig, default_agent_config, train
+    from arm_mj.training import TrainConfig, train
 
+    done = finished_summary(cell, directory)
+    if done is not None:
+        return done
     out = Path(directory) / cell.name
-    if (out / "summary.json").exists():
-        return json.loads((out / "summary.json").read_text())
     resume = str(out) if (out / "checkpoint.pt").exists() else None
     cfg = TrainConfig(model=cell.model, mode=cell.mode, goal_mode=cell.goal_mode, seed=cell.seed,
                       total_steps=cell.total_steps, out=str(out), eval_episodes=cell.eval_episodes)
-    return train(cfg, default_agent_config(cell.mode, **dict(cell.agent)), resume=resume, progress=False)
+    return train(cfg, cell.agent_config(), resume=resume, progress=False)
 
 
 def run_cells(cells: list, directory: str | Path, jobs: int | None = None, worker=None) -> list[dict]:

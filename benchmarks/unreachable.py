@@ -56,8 +56,11 @@ def analyse(env, policy, episodes: int) -> dict:
 def pointing_policy(env):
     """Two-link inverse kinematics, clipped to the elbow's stop: on an unreachable goal
     the finger ends at the closest reachable point, on the line from the base to the goal."""
-    physics, link = env.unwrapped.physics, env.unwrapped.task.reach / 2
-    elbow_max = physics._high[1]
+    physics = env.unwrapped.physics
+    if physics.arm.n_joints != 2 or physics.mode != "kinematic":
+        raise ValueError("the pointing policy drives a two-link arm in kinematic mode")
+    link = physics.arm.link_lengths[0]  # the bundled arm's links are equal
+    elbow_max = physics.arm.joint_ranges[1, 1]
 
     def policy(obs):
         goal = physics.target()
@@ -66,7 +69,7 @@ def pointing_policy(env):
         shoulder = np.arctan2(goal[1], goal[0]) - elbow / 2
         error = np.array([shoulder, elbow]) - physics.joint_angles()
         error[0] = (error[0] + np.pi) % (2 * np.pi) - np.pi
-        return np.clip(error / 0.1, -1.0, 1.0).astype(np.float32)  # angle += action * 0.1 s
+        return np.clip(error / physics.control_dt, -1.0, 1.0).astype(np.float32)  # angle += action * dt
 
     return policy
 
@@ -95,19 +98,17 @@ def main(argv=None) -> None:
     print("| checkpoint | unreachable goal points (beyond R / in the hole) | success on reachable | "
           "success on unreachable (square partly in reach) | excess distance on unreachable, median / 90th pct (cm) |")
     print("|---|---:|---:|---:|---:|")
-    rows = [(path, None) for path in args.checkpoint] + ([("pointing", "pointing")] if args.pointing else [])
-    for path, kind in rows:
-        if kind == "pointing":
-            env = make_env("two_link", "kinematic", goal_mode="square")
-            _row("analytic pointing policy, two_link kinematic", analyse(env, pointing_policy(env), args.episodes))
-            env.close()
-            continue
+    for path in args.checkpoint:
         policy, env, cfg = load_policy(path)
         if cfg.goal_mode != "square":
             env.close()
             env = make_env(cfg.model, cfg.mode, goal_mode="square")
             path = f"{path} (trained on {cfg.goal_mode} goals)"
         _row(path, analyse(env, policy, args.episodes))
+        env.close()
+    if args.pointing:
+        env = make_env("two_link", "kinematic", goal_mode="square")
+        _row("analytic pointing policy, two_link kinematic", analyse(env, pointing_policy(env), args.episodes))
         env.close()
 
 

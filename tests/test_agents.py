@@ -506,3 +506,16 @@ def test_actor_learning_rate_decays_linearly_then_stays():
     assert seen[11:] == [1e-4] * 4
     assert agent.critic_optim.param_groups[0]["lr"] == 1e-3  # the critic keeps its rate
     assert make_agent().actor_lr() == DDPGConfig().actor_lr  # no decay by default
+
+
+def test_rng_state_roundtrip_for_legacy_random_state():
+    from agents.rng import get_rng_state, set_rng_state
+
+    legacy = np.random.RandomState(7)
+    legacy.uniform(size=3)
+    saved = get_rng_state(legacy)
+    assert isinstance(saved["state"]["key"], list)  # plain python: loads with weights_only=True
+    expected = legacy.uniform(size=4)
+    other = np.random.RandomState(0)
+    set_rng_state(other, saved)
+    np.testing.assert_array_equal(other.uniform(size=4), expected)

@@ -57,7 +57,7 @@ def test_a_policy_pressing_the_elbow_on_its_stop_is_counted_as_ending_at_the_lim
         free, _ = evaluate(env, lambda obs: np.zeros(2, np.float32), episodes=5)
         assert free["failures_ended_at_joint_limit"] == 0  # random start poses are off the stops
         physics = env.unwrapped.physics
-        low, high = physics._low, physics._high
+        low, high = physics.arm.joint_ranges.T
         physics.set_joint_angles([0.0, high[1]])
         assert physics.joints_at_limit().tolist() == [False, True]
         physics.set_joint_angles([10.0, 0.5 * (low[1] + high[1])])  # the shoulder has no stops

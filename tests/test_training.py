@@ -169,6 +169,7 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
     cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=False, seed_row=True)
     faithful = next(c for c in cells if c.label.startswith("seed-faithful"))
     ours = next(c for c in cells if c.label.startswith("ours"))
-    faithful_cfg = default_agent_config(faithful.mode, **dict(faithful.agent))
+    faithful_cfg = faithful.agent_config()
+    assert faithful_cfg.actor_lr == faithful_cfg.critic_lr == 1e-3
     assert faithful_cfg.actor_lr_final is None and faithful_cfg.random_eps == 0.0
-    assert default_agent_config(ours.mode, **dict(ours.agent)).actor_lr_final == 1e-4
+    assert ours.agent_config() == default_agent_config("kinematic")
