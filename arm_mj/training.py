@@ -29,6 +29,10 @@ DEFAULT_STEPS = {
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches)"""
 
+MIN_EVAL_EVERY = 5_000
+"""floor on the default evaluation interval: one held-out evaluation costs up to
+100 x 200 greedy steps, so a tenth of a tiny budget would spend the run evaluating"""
+
 MODE_AGENT_DEFAULTS: dict[str, dict] = {
     # The kinematic arm's action is a joint displacement. An actor that keeps
     # chasing a flat critic on the goal chatters off it: its rate decays to the
@@ -64,7 +68,7 @@ class TrainConfig:
     out: str | None = None
     """run directory (None: runs/<model>-<mode>-<goal_mode>-s<seed>)"""
     eval_every: int | None = None
-    """environment steps between held-out evaluations (None: a tenth of the budget)"""
+    """environment steps between held-out evaluations (None: a tenth of the budget, at least MIN_EVAL_EVERY)"""
     eval_episodes: int = 100
     """held-out goals per evaluation"""
     checkpoint_every: int = 10_000
@@ -85,7 +89,7 @@ class TrainConfig:
             self,
             total_steps=steps,
             out=self.out or f"runs/{arm}-{self.mode}-{self.goal_mode}-s{self.seed}",
-            eval_every=self.eval_every or max(steps // 10, 1),
+            eval_every=self.eval_every or max(steps // 10, MIN_EVAL_EVERY),
         )
 
 

@@ -173,3 +173,11 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
     assert faithful_cfg.actor_lr == faithful_cfg.critic_lr == 1e-3
     assert faithful_cfg.actor_lr_final is None and faithful_cfg.random_eps == 0.0
     assert ours.agent_config() == default_agent_config("kinematic")
+
+
+def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_the_floor():
+    from arm_mj.training import MIN_EVAL_EVERY, TrainConfig
+
+    assert TrainConfig(model="two_link", mode="kinematic").resolved().eval_every == 8_000  # 80k default budget
+    assert TrainConfig(model="two_link", mode="torque", total_steps=3_000).resolved().eval_every == MIN_EVAL_EVERY
+    assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
