@@ -169,8 +169,16 @@ def _run_worker(args) -> dict:
     return run(spec, directory)
 
 
+def _mean_std(values) -> str:
+    """'mean ± sample std (n seeds)', the form of the published figures; '–' for none."""
+    if not values:
+        return "–"
+    spread = f" ± {statistics.stdev(values):.0f}" if len(values) > 1 else ""
+    return f"{statistics.mean(values):.0f}{spread} ({len(values)} seed{'s' if len(values) > 1 else ''})"
+
+
 def table(directory: str | Path, tasks, checkpoints) -> str:
-    """Markdown: mean return over the seeds that reached each checkpoint, from the returns on disk."""
+    """Markdown: mean and spread of the return over the seeds that reached each checkpoint, from the returns on disk."""
     lines = ["| task | " + " | ".join(f"{c:,} steps" for c in checkpoints) + " | published DDPG at 500k (10 seeds) |",
              "|---|" + "---:|" * len(checkpoints) + "---:|"]
     for task in tasks:
@@ -178,7 +186,7 @@ def table(directory: str | Path, tasks, checkpoints) -> str:
         cells = []
         for c in checkpoints:
             values = [r["returns"][str(c)] for r in found if str(c) in r["returns"]]
-            cells.append(f"{statistics.mean(values):.0f} ({len(values)} seeds)" if values else "–")
+            cells.append(_mean_std(values))
         mean, std = PUBLISHED_500K[task]
         lines.append(f"| reacher-{task} | " + " | ".join(cells) + f" | {mean} ± {std} |")
     return "\n".join(lines)
@@ -208,7 +216,7 @@ def main(argv=None) -> None:
     run_cells(specs, out, args.jobs, worker=_run_worker)
     text = table(out, args.tasks, sorted(args.checkpoints))
     (out / "table.md").write_text(text + "\n")
-    print(f"\nour DDPG (defaults, unchanged) on dm_control reacher; mean episode return over the seeds "
+    print(f"\nour DDPG (defaults, unchanged) on dm_control reacher; episode return, mean ± std over the seeds "
           f"that reached each step, {args.eval_episodes} greedy episodes each; "
           f"{(time.perf_counter() - started) / 60:.1f} min\n")
     print(text)

@@ -56,5 +56,5 @@ def test_table_averages_the_seeds_that_reached_each_step(tmp_path):
     text = table(tmp_path, ["easy", "hard"], [100, 200, 300])
     lines = text.splitlines()
     assert len(lines) == 4
-    assert lines[2] == "| reacher-easy | 400 (2 seeds) | 900 (1 seeds) | – | 964 ± 12 |"
+    assert lines[2] == "| reacher-easy | 400 ± 141 (2 seeds) | 900 (1 seed) | – | 964 ± 12 |"
     assert lines[3] == "| reacher-hard | – | – | – | 974 ± 16 |"
