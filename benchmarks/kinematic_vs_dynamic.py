@@ -5,6 +5,7 @@ default budgets and tabulates the held-out results.
     python -m benchmarks.kinematic_vs_dynamic [--seeds 3] [--jobs 2] [--out runs/kinematic_vs_dynamic]
     python -m benchmarks.kinematic_vs_dynamic --quick          # a smoke check, minutes
     python -m benchmarks.kinematic_vs_dynamic --models two_link --modes kinematic torque
+    python -m benchmarks.kinematic_vs_dynamic --models two_link --modes kinematic --ablation   # what each fix buys
 
 Re-running the same command resumes: finished cells are read back, a killed
 cell continues from its checkpoint. Writes table.md, table.csv and a learning
@@ -29,7 +30,30 @@ are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32; its c
 kinematic mode's defaults, so both learning rates stay at DDPGConfig's 1e-3, with no decay"""
 
 
-def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool) -> list[Cell]:
+FIXES = (
+    ("+noise", ("noise",)),
+    ("+done-masking", ("bootstrap_terminations",)),
+    ("+early-learning", ("learning_starts", "buffer_size")),
+    ("+our-networks-batch", ("actor_hidden", "critic_hidden", "batch_size")),
+    ("+obs-norm", ("obs_norm",)),
+    ("+kinematic-defaults", ("actor_lr_final", "actor_lr_decay_updates", "random_eps")),
+)
+"""our changes to the tutorial's DDPG, as the config fields each one sets: an ablation row
+takes SEED_FAITHFUL and sets one group to the plain command's kinematic-mode value"""
+
+
+def _with_fix(agent: tuple, fields: tuple) -> tuple:
+    import dataclasses
+
+    from arm_mj.training import default_agent_config
+
+    ours = dataclasses.asdict(default_agent_config("kinematic"))
+    merged = dict(agent)
+    merged.update({name: ours[name] for name in fields})
+    return tuple(merged.items())
+
+
+def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool, ablation: bool = False) -> list[Cell]:
     budget = 3000 if quick else None
     episodes = 10 if quick else 100
     cells = [Cell(model, mode, seed, budget, eval_episodes=episodes) for model in models for mode in modes
@@ -41,6 +65,10 @@ def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool) -> list[Ce
                        agent=agent, eval_episodes=episodes, mode_defaults=False) for seed in range(seeds)]
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="ours two_link kinematic square",
                        eval_episodes=episodes) for seed in range(seeds)]
+        if ablation:
+            cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label=f"seed-faithful {fix}",
+                           agent=_with_fix(agent, fields), eval_episodes=episodes, mode_defaults=False)
+                      for fix, fields in FIXES for seed in range(seeds)]
     return cells
 
 
@@ -53,13 +81,17 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=None, help="cells at once (default: the core count)")
     parser.add_argument("--quick", action="store_true", help="3,000-step cells and 10 held-out goals: a smoke check")
     parser.add_argument("--no-seed-row", action="store_true", help="skip the seed-faithful comparison rows")
+    parser.add_argument("--ablation", action="store_true",
+                        help="add a row per fix: the seed-faithful setup with that one of our changes")
     parser.add_argument("--out", default=None, help="sweep directory (default runs/kinematic_vs_dynamic[_quick])")
     parser.add_argument("--table-only", action="store_true",
                         help="train nothing: tabulate the finished cells and list the unfinished ones")
     args = parser.parse_args(argv)
 
     out = Path(args.out or ("runs/kinematic_vs_dynamic" + ("_quick" if args.quick else "")))
-    cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_seed_row)
+    if args.ablation and args.no_seed_row:
+        parser.error("--ablation adds to the seed-faithful row: drop --no-seed-row")
+    cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_seed_row, args.ablation)
     started = time.perf_counter()
     if args.table_only:
         found = [(c, finished_summary(c, out)) for c in cells]

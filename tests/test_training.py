@@ -181,3 +181,24 @@ def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_
     assert TrainConfig(model="two_link", mode="kinematic").resolved().eval_every == 8_000  # 80k default budget
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000).resolved().eval_every == MIN_EVAL_EVERY
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
+
+
+def test_the_ablation_rows_add_one_fix_each_and_all_fixes_together_are_our_defaults():
+    import dataclasses
+
+    from arm_mj.training import default_agent_config
+    from benchmarks.kinematic_vs_dynamic import FIXES, SEED_FAITHFUL, _with_fix, cells_for
+
+    cells = cells_for(["two_link"], ["kinematic"], seeds=2, quick=False, seed_row=True, ablation=True)
+    faithful = dataclasses.asdict(next(c for c in cells if c.label.startswith("seed-faithful two_link")).agent_config())
+    for fix, fields in FIXES:
+        rows = [c for c in cells if c.label == f"seed-faithful {fix}"]
+        assert [c.seed for c in rows] == [0, 1] and all(c.goal_mode == "square" for c in rows)
+        changed = {k for k, v in dataclasses.asdict(rows[0].agent_config()).items() if faithful[k] != v}
+        assert changed == set(fields), fix
+    everything = SEED_FAITHFUL
+    for _, fields in FIXES:
+        everything = _with_fix(everything, fields)
+    from agents import DDPGConfig
+
+    assert DDPGConfig(**dict(everything)) == default_agent_config("kinematic")
