@@ -100,6 +100,13 @@ def bootstrap_interval(values, confidence: float = 0.95, resamples: int = 10_000
     return float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
 
 
+def _censored_median(steps: list) -> float | None:
+    """Median over seeds of the steps to a level, a seed that never got there counting as
+    beyond the budget: defined while more than half the seeds got there, else None."""
+    median = float(np.median([np.inf if t is None else t for t in steps]))
+    return None if np.isinf(median) else median
+
+
 def aggregate(cells: list[Cell], summaries: list[dict]) -> list[dict]:
     """One row per table row: success mean and bootstrap interval over seeds, and the rest."""
     rows: dict[str, list[tuple[Cell, dict]]] = {}
@@ -121,7 +128,7 @@ def aggregate(cells: list[Cell], summaries: list[dict]) -> list[dict]:
             "success_high": high,
             "median_steps_to_success": float(np.median(steps)) if steps else None,
             "final_distance_m": float(np.mean([f["mean_final_distance"] for f in finals])),
-            "steps_to_80pct": float(np.median(to_80)) if all(t is not None for t in to_80) else None,
+            "steps_to_80pct": _censored_median(to_80),
             "reached_80pct": f"{sum(t is not None for t in to_80)}/{len(to_80)}",
             "wall_time_s": float(np.mean([s["wall_time_s"] for _, s in members])),
         })
@@ -131,7 +138,7 @@ def aggregate(cells: list[Cell], summaries: list[dict]) -> list[dict]:
 def markdown(table: list[dict]) -> str:
     lines = [
         "| cell | seeds | budget (steps) | held-out success, mean [95% CI] | median steps to success | "
-        "final distance (cm) | steps to 80% (median; runs that got there) | wall time per run (min) |",
+        "final distance (cm) | steps to 80% (median over seeds; seeds that got there) | wall time per run (min) |",
         "|---|---:|---:|---|---:|---:|---|---:|",
     ]
     for r in table:

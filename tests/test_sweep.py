@@ -40,6 +40,15 @@ def test_aggregate_and_markdown_have_a_row_per_cell():
     assert "| – (1/3) |" in lines[3]
 
 
+def test_steps_to_80_is_the_median_with_unfinished_seeds_counted_beyond_the_budget():
+    cells = [Cell("two_link", "torque", seed) for seed in range(3)]
+    table = aggregate(cells, [_summary(0.9, 600), _summary(0.9, 400), _summary(0.7, None)])
+    assert table[0]["steps_to_80pct"] == 600 and table[0]["reached_80pct"] == "2/3"
+    assert "| 600 (2/3) |" in markdown(table)
+    two = aggregate(cells[:2], [_summary(0.9, 400), _summary(0.7, None)])
+    assert two[0]["steps_to_80pct"] is None  # half the seeds: the median lies beyond the budget
+
+
 def test_sweep_runs_resumes_and_never_reruns_a_finished_cell(tmp_path):
     cells = [Cell("two_link", "kinematic", seed, total_steps=400, agent=TINY_AGENT, eval_episodes=2) for seed in (0, 1)]
     first = run_cells(cells, tmp_path, jobs=1)
