@@ -59,15 +59,17 @@ def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool, ablation: 
     cells = [Cell(model, mode, seed, budget, eval_episodes=episodes) for model in models for mode in modes
              for seed in range(seeds)]
     if seed_row:
-        agent = SEED_FAITHFUL if not quick else tuple((k, 1000 if k in ("learning_starts", "buffer_size") else v)
-                                                      for k, v in SEED_FAITHFUL)
+        # The quick budget (3,000 steps) shrinks the 30,000-transition wait, also in the ablation rows.
+        shrink = (lambda a: tuple((k, 1000 if k in ("learning_starts", "buffer_size") else v) for k, v in a)) \
+            if quick else (lambda a: a)
+        agent = shrink(SEED_FAITHFUL)
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="seed-faithful two_link kinematic",
                        agent=agent, eval_episodes=episodes, mode_defaults=False) for seed in range(seeds)]
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="ours two_link kinematic square",
                        eval_episodes=episodes) for seed in range(seeds)]
         if ablation:
             cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label=f"seed-faithful {fix}",
-                           agent=_with_fix(agent, fields), eval_episodes=episodes, mode_defaults=False)
+                           agent=shrink(_with_fix(SEED_FAITHFUL, fields)), eval_episodes=episodes, mode_defaults=False)
                       for fix, fields in FIXES for seed in range(seeds)]
     return cells
 
