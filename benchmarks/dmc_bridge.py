@@ -2,6 +2,7 @@
 
     python -m benchmarks.dmc_bridge [--tasks easy hard] [--seeds 3] [--checkpoints 100000 250000 500000] [--jobs 2]
     python -m benchmarks.dmc_bridge --quick           # minutes: 10k steps, 1 seed, return at 5k and 10k
+    python -m benchmarks.dmc_bridge --gamma 0.99      # a diagnostic beside the bridge: one field changed
 
 Reports the mean episode return (10 greedy episodes, 1000 steps each) at each
 checkpoint, against the published DDPG figures at 500k steps, mean of 10
@@ -107,6 +108,18 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def _check_same_learner(out: Path, saved: dict | None, cfg) -> None:
+    """Refuse to resume or read back a run trained with another DDPGConfig (runs written before configs were saved pass)."""
+    if saved is None:
+        return
+    wanted = json.loads(json.dumps(cfg.to_dict()))  # as stored: tuples read back as lists
+    saved = json.loads(json.dumps(saved))
+    changed = sorted(k for k in wanted.keys() | saved.keys() if wanted.get(k) != saved.get(k))
+    if changed:
+        raise ValueError(f"{out} holds a run trained with another agent config (differs in {', '.join(changed)}); "
+                         f"resuming it would mix two learners: give this run its own --out")
+
+
 def run(spec: BridgeRun, directory: str | Path) -> dict:
     """Train one (task, seed) run to its last checkpoint, resuming if it was cut short."""
     from agents import DDPG, DDPGConfig, ReplayBuffer
@@ -117,19 +130,21 @@ def run(spec: BridgeRun, directory: str | Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "returns.json"
     budget = max(spec.checkpoints)
+    cfg = DDPGConfig(**dict(spec.agent))
     if results_path.exists():
         done = json.loads(results_path.read_text())
+        _check_same_learner(out, done.get("agent"), cfg)
         if all(str(c) in done["returns"] for c in spec.checkpoints):
             return done
 
     env, eval_env = DmControlEnv("reacher", spec.task, spec.seed), DmControlEnv("reacher", spec.task, 10_000 + spec.seed)
-    cfg = DDPGConfig(**dict(spec.agent))
     agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, cfg, seed=spec.seed)
     buffer = ReplayBuffer(cfg.buffer_size, env.observation_space.shape[0], env.action_space.shape[0], seed=spec.seed + 1)
     loop = OffPolicyLoop(env, agent, buffer)
     returns, wall_before = {}, 0.0
     if (out / "checkpoint.pt").exists():
         state = checkpoint.load(out)
+        _check_same_learner(out, state.get("agent_config"), cfg)
         agent.load_state_dict(state["agent"])
         buffer.load_state_dict(state["buffer"])
         env.set_random_state(state["env_random"])
@@ -156,7 +171,8 @@ def run(spec: BridgeRun, directory: str | Path) -> dict:
         if result.episode_over and (loop.steps >= next_save or loop.steps == budget):
             checkpoint.save({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
                              "env_random": env.random_state_before_reset, "eval_env_random": eval_env.random_state(),
-                             "step": loop.steps, "wall_time_s": wall(), "returns": returns}, out / "checkpoint.pt")
+                             "step": loop.steps, "wall_time_s": wall(), "returns": returns,
+                             "agent_config": cfg.to_dict()}, out / "checkpoint.pt")
             next_save = (loop.steps // spec.save_every + 1) * spec.save_every
     return results()
 
@@ -192,9 +208,7 @@ def table(directory: str | Path, tasks, checkpoints) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> None:
-    from benchmarks.sweep import run_cells
-
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.dmc_bridge", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=["easy", "hard"])
@@ -203,20 +217,36 @@ def main(argv=None) -> None:
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--save-every", type=int, default=50_000, help="steps between resumable checkpoints")
     parser.add_argument("--jobs", type=int, default=None, help="runs at once (default: the core count)")
-    parser.add_argument("--out", default=None, help="run directory (default runs/dmc_bridge[_quick])")
+    parser.add_argument("--out", default=None, help="run directory (default runs/dmc_bridge[_gamma<G>][_quick])")
     parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args(argv)
+    parser.add_argument("--gamma", type=float, default=None,
+                        help="a diagnostic, not the bridge: train with this discount instead of the default "
+                             "(default --out runs/dmc_bridge_gamma<G>)")
+    return parser
+
+
+def specs_from_args(args: argparse.Namespace) -> tuple[list[BridgeRun], Path]:
     if args.quick:
         args.seeds, args.checkpoints, args.eval_episodes, args.save_every = 1, [5_000, 10_000], 2, 5_000
-    out = Path(args.out or ("runs/dmc_bridge" + ("_quick" if args.quick else "")))
-
-    specs = [BridgeRun(task, seed, tuple(sorted(args.checkpoints)), args.eval_episodes, args.save_every)
+    agent = () if args.gamma is None else (("gamma", args.gamma),)
+    default_out = ("runs/dmc_bridge" + ("" if args.gamma is None else f"_gamma{args.gamma:g}")
+                   + ("_quick" if args.quick else ""))
+    specs = [BridgeRun(task, seed, tuple(sorted(args.checkpoints)), args.eval_episodes, args.save_every, agent)
              for task in args.tasks for seed in range(args.seeds)]
+    return specs, Path(args.out or default_out)
+
+
+def main(argv=None) -> None:
+    from benchmarks.sweep import run_cells
+
+    args = build_parser().parse_args(argv)
+    specs, out = specs_from_args(args)
     started = time.perf_counter()
     run_cells(specs, out, args.jobs, worker=_run_worker)
     text = table(out, args.tasks, sorted(args.checkpoints))
     (out / "table.md").write_text(text + "\n")
-    print(f"\nour DDPG (defaults, unchanged) on dm_control reacher; episode return, mean ± std over the seeds "
+    learner = "defaults, unchanged" if args.gamma is None else f"defaults but gamma = {args.gamma:g}: a diagnostic"
+    print(f"\nour DDPG ({learner}) on dm_control reacher; episode return, mean ± std over the seeds "
           f"that reached each step, {args.eval_episodes} greedy episodes each; "
           f"{(time.perf_counter() - started) / 60:.1f} min\n")
     print(text)

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("dm_control")
 
-from benchmarks.dmc_bridge import BridgeRun, DmControlEnv, run, table  # noqa: E402
+from benchmarks.dmc_bridge import BridgeRun, DmControlEnv, build_parser, run, specs_from_args, table  # noqa: E402
 
 TINY = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 200),
         ("buffer_size", 5000))
@@ -58,3 +58,23 @@ def test_table_averages_the_seeds_that_reached_each_step(tmp_path):
     assert len(lines) == 4
     assert lines[2] == "| reacher-easy | 400 ± 141 (2 seeds) | 900 (1 seed) | – | 964 ± 12 |"
     assert lines[3] == "| reacher-hard | – | – | – | 974 ± 16 |"
+
+
+def test_a_run_dir_refuses_another_learner(tmp_path):
+    run(BridgeRun("easy", 0, (1000,), eval_episodes=1, save_every=1000, agent=TINY), tmp_path)
+    other = TINY + (("gamma", 0.99),)
+    # Read back (returns.json) and resumed (checkpoint.pt) runs are both guarded.
+    with pytest.raises(ValueError, match=r"differs in gamma\).*its own --out"):
+        run(BridgeRun("easy", 0, (1000,), eval_episodes=1, save_every=1000, agent=other), tmp_path)
+    (tmp_path / "reacher-easy-s0" / "returns.json").unlink()
+    with pytest.raises(ValueError, match=r"differs in gamma\)"):
+        run(BridgeRun("easy", 0, (1000, 2000), eval_episodes=1, save_every=1000, agent=other), tmp_path)
+
+
+def test_gamma_option_changes_one_field_and_the_default_directory():
+    specs, out = specs_from_args(build_parser().parse_args(["--gamma", "0.99", "--tasks", "easy", "--seeds", "2"]))
+    assert [(s.name, s.agent) for s in specs] == [("reacher-easy-s0", (("gamma", 0.99),)),
+                                                 ("reacher-easy-s1", (("gamma", 0.99),))]
+    assert out.as_posix() == "runs/dmc_bridge_gamma0.99"
+    specs, out = specs_from_args(build_parser().parse_args([]))
+    assert {s.agent for s in specs} == {()} and len(specs) == 6 and out.as_posix() == "runs/dmc_bridge"
