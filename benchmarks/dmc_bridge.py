@@ -108,6 +108,10 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+class OtherLearnerError(ValueError):
+    """A run directory holds a run trained with another DDPGConfig."""
+
+
 def _check_same_learner(out: Path, saved: dict | None, cfg) -> None:
     """Refuse to resume or read back a run trained with another DDPGConfig (runs written before configs were saved pass)."""
     if saved is None:
@@ -116,7 +120,7 @@ def _check_same_learner(out: Path, saved: dict | None, cfg) -> None:
     saved = json.loads(json.dumps(saved))
     changed = sorted(k for k in wanted.keys() | saved.keys() if wanted.get(k) != saved.get(k))
     if changed:
-        raise ValueError(f"{out} holds a run trained with another agent config (differs in {', '.join(changed)}); "
+        raise OtherLearnerError(f"{out} holds a run trained with another agent config (differs in {', '.join(changed)}); "
                          f"resuming it would mix two learners: give this run its own --out")
 
 
@@ -242,7 +246,10 @@ def main(argv=None) -> None:
     args = build_parser().parse_args(argv)
     specs, out = specs_from_args(args)
     started = time.perf_counter()
-    run_cells(specs, out, args.jobs, worker=_run_worker)
+    try:
+        run_cells(specs, out, args.jobs, worker=_run_worker)
+    except OtherLearnerError as err:  # the message says what to do; other errors keep their traceback
+        raise SystemExit(f"error: {err}") from None
     text = table(out, args.tasks, sorted(args.checkpoints))
     (out / "table.md").write_text(text + "\n")
     learner = "defaults, unchanged" if args.gamma is None else f"defaults but gamma = {args.gamma:g}: a diagnostic"
