@@ -113,15 +113,16 @@ class OtherLearnerError(ValueError):
 
 
 def _check_same_learner(out: Path, saved: dict | None, cfg) -> None:
-    """Refuse to resume or read back a run trained with another DDPGConfig (runs written before configs were saved pass)."""
+    """Refuse to resume or read back a run trained with another DDPGConfig (a returns.json written before
+    it held the config passes)."""
     if saved is None:
         return
     wanted = json.loads(json.dumps(cfg.to_dict()))  # as stored: tuples read back as lists
     saved = json.loads(json.dumps(saved))
     changed = sorted(k for k in wanted.keys() | saved.keys() if wanted.get(k) != saved.get(k))
     if changed:
-        raise OtherLearnerError(f"{out} holds a run trained with another agent config (differs in {', '.join(changed)}); "
-                         f"resuming it would mix two learners: give this run its own --out")
+        raise OtherLearnerError(f"{out} holds a run trained with another agent config (differs in "
+                                f"{', '.join(changed)}); resuming it would mix two learners: give this run its own --out")
 
 
 def run(spec: BridgeRun, directory: str | Path) -> dict:
@@ -148,7 +149,7 @@ def run(spec: BridgeRun, directory: str | Path) -> dict:
     returns, wall_before = {}, 0.0
     if (out / "checkpoint.pt").exists():
         state = checkpoint.load(out)
-        _check_same_learner(out, state.get("agent_config"), cfg)
+        _check_same_learner(out, state["agent"]["config"], cfg)  # DDPG.state_dict() carries its config
         agent.load_state_dict(state["agent"])
         buffer.load_state_dict(state["buffer"])
         env.set_random_state(state["env_random"])
@@ -175,8 +176,7 @@ def run(spec: BridgeRun, directory: str | Path) -> dict:
         if result.episode_over and (loop.steps >= next_save or loop.steps == budget):
             checkpoint.save({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
                              "env_random": env.random_state_before_reset, "eval_env_random": eval_env.random_state(),
-                             "step": loop.steps, "wall_time_s": wall(), "returns": returns,
-                             "agent_config": cfg.to_dict()}, out / "checkpoint.pt")
+                             "step": loop.steps, "wall_time_s": wall(), "returns": returns}, out / "checkpoint.pt")
             next_save = (loop.steps // spec.save_every + 1) * spec.save_every
     return results()
 

@@ -53,15 +53,19 @@ def _with_fix(agent: tuple, fields: tuple) -> tuple:
     return tuple(merged.items())
 
 
+def _learning_sooner(agent: tuple) -> tuple:
+    """The quick budget (3,000 steps) would never reach a 30,000-transition wait: learn from 1,000."""
+    return tuple((k, 1000 if k in ("learning_starts", "buffer_size") else v) for k, v in agent)
+
+
 def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool, ablation: bool = False) -> list[Cell]:
     budget = 3000 if quick else None
     episodes = 10 if quick else 100
     cells = [Cell(model, mode, seed, budget, eval_episodes=episodes) for model in models for mode in modes
              for seed in range(seeds)]
     if seed_row:
-        # The quick budget (3,000 steps) shrinks the 30,000-transition wait, also in the ablation rows.
-        shrink = (lambda a: tuple((k, 1000 if k in ("learning_starts", "buffer_size") else v) for k, v in a)) \
-            if quick else (lambda a: a)
+        # In quick mode, the seed-faithful row and its ablation rows alike.
+        shrink = _learning_sooner if quick else (lambda agent: agent)
         agent = shrink(SEED_FAITHFUL)
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="seed-faithful two_link kinematic",
                        agent=agent, eval_episodes=episodes, mode_defaults=False) for seed in range(seeds)]

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("dm_control")
 
-from benchmarks.dmc_bridge import BridgeRun, DmControlEnv, build_parser, run, specs_from_args, table  # noqa: E402
+from benchmarks.dmc_bridge import BridgeRun, DmControlEnv, build_parser, main, run, specs_from_args, table  # noqa: E402
 
 TINY = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 200),
         ("buffer_size", 5000))
@@ -78,3 +78,15 @@ def test_gamma_option_changes_one_field_and_the_default_directory():
     assert out.as_posix() == "runs/dmc_bridge_gamma0.99"
     specs, out = specs_from_args(build_parser().parse_args([]))
     assert {s.agent for s in specs} == {()} and len(specs) == 6 and out.as_posix() == "runs/dmc_bridge"
+
+
+def test_the_cli_names_another_learner_in_one_line(tmp_path, monkeypatch):
+    from agents import DDPGConfig
+
+    run_dir = tmp_path / "reacher-easy-s0"
+    run_dir.mkdir()
+    saved = {**DDPGConfig().to_dict(), "gamma": 0.5}
+    (run_dir / "returns.json").write_text(json.dumps({"returns": {}, "agent": saved}))
+    monkeypatch.setattr("torch.set_num_threads", lambda n: None)  # the one cell runs in this process
+    with pytest.raises(SystemExit, match=r"^error: .*differs in gamma\); .*its own --out$"):
+        main(["--quick", "--tasks", "easy", "--out", str(tmp_path)])

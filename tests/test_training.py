@@ -202,3 +202,14 @@ def test_the_ablation_rows_add_one_fix_each_and_all_fixes_together_are_our_defau
     from agents import DDPGConfig
 
     assert DDPGConfig(**dict(everything)) == default_agent_config("kinematic")
+
+
+def test_quick_mode_lets_the_seed_faithful_row_and_its_ablation_rows_learn_within_the_budget():
+    from benchmarks.kinematic_vs_dynamic import cells_for
+
+    cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=True, seed_row=True, ablation=True)
+    faithful = [c for c in cells if c.label.startswith("seed-faithful")]
+    assert len(faithful) == 7  # the row and its six ablation rows
+    for cell in faithful:
+        cfg = cell.agent_config()
+        assert cfg.learning_starts == 1000 < cell.total_steps and cfg.buffer_size == 1000, cell.label
