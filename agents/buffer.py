@@ -1,12 +1,31 @@
 """Fixed-size FIFO replay buffer on preallocated numpy arrays."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import torch
 
 from .rng import get_rng_state, set_rng_state
 
-_FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated", "truncated")
+class ReplayBatch(NamedTuple):
+    """A sampled minibatch, one row per transition (as SB3's ReplayBufferSamples)."""
+
+    obs: np.ndarray
+    """(B, obs_dim) float32"""
+    actions: np.ndarray
+    """(B, act_dim) float32"""
+    rewards: np.ndarray
+    """(B,) float32"""
+    next_obs: np.ndarray
+    """(B, obs_dim) float32: the true next observation, also at a truncation"""
+    terminated: np.ndarray
+    """(B,) bool: the episode ended in a terminal state; the return stops here"""
+    truncated: np.ndarray
+    """(B,) bool: the episode was cut (time limit, divergence); the return goes on"""
+
+
+_FIELDS = ReplayBatch._fields
 
 
 class ReplayBuffer:
@@ -38,11 +57,11 @@ class ReplayBuffer:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, batch_size: int) -> dict[str, np.ndarray]:
+    def sample(self, batch_size: int) -> ReplayBatch:
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = self.rng.integers(0, self.size, size=batch_size)
-        return {name: getattr(self, name)[idx] for name in _FIELDS}
+        return ReplayBatch(*(getattr(self, name)[idx] for name in _FIELDS))
 
     def state_dict(self) -> dict:
         # Only the filled part is stored; torch tensors so torch.load(weights_only=True) works.

@@ -7,6 +7,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .buffer import ReplayBatch
 from .config import DDPGConfig
 from .networks import Actor, Critic, ObsNormalizer
 from .noise import make_noise
@@ -37,14 +38,14 @@ class DDPG:
         # and the clip at 5 std is far outside normalised observations.
         self.obs_norm = ObsNormalizer(obs_dim).to(self.device)
         self.actor_target = copy.deepcopy(self.actor)
-        self.critic_target_net = copy.deepcopy(self.critic)
-        for net in (self.actor, self.critic, self.actor_target, self.critic_target_net):
+        self.critic_target = copy.deepcopy(self.critic)
+        for net in (self.actor, self.critic, self.actor_target, self.critic_target):
             net.to(self.device)
         # Targets only ever run inference; eval mode makes batch norm use the
         # (soft-updated) running statistics instead of the current batch.
         self.actor_target.eval()
-        self.critic_target_net.eval()
-        for p in (*self.actor_target.parameters(), *self.critic_target_net.parameters()):
+        self.critic_target.eval()
+        for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
             p.requires_grad_(False)
 
         self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
@@ -85,37 +86,37 @@ class DDPG:
         self.noise.reset()
 
     # --------------------------------------------------------------- learning
-    def _to_tensors(self, batch: dict) -> dict[str, torch.Tensor]:
+    def _to_tensors(self, batch: ReplayBatch) -> ReplayBatch:
         # as_tensor is a no-op for tensors already on the device.
-        return {k: torch.as_tensor(v, device=self.device).float() for k, v in batch.items()}
+        return ReplayBatch(*(torch.as_tensor(v, device=self.device).float() for v in batch))
 
     def _norm(self, obs: torch.Tensor) -> torch.Tensor:
         return self.obs_norm(obs) if self.config.obs_norm else obs
 
     @torch.no_grad()
-    def critic_target(self, batch: dict) -> torch.Tensor:
+    def td_target(self, batch: ReplayBatch) -> torch.Tensor:
         """y = r + gamma * (1 - terminated) * Q'(s', mu'(s')), shape (B,).
 
         Only terminations cut the bootstrap: a time-limit truncation is not a
         property of the state, so the value beyond it still counts.
         """
         b = self._to_tensors(batch)
-        next_obs = self._norm(b["next_obs"])
-        next_q = self.critic_target_net(next_obs, self.actor_target(next_obs)).view(-1)
-        not_done = 1.0 - b["terminated"].view(-1)
+        next_obs = self._norm(b.next_obs)
+        next_q = self.critic_target(next_obs, self.actor_target(next_obs)).view(-1)
+        not_done = 1.0 - b.terminated.view(-1)
         if self.config.bootstrap_terminations:
             not_done = torch.ones_like(not_done)
-        return b["rewards"].view(-1) + self.config.gamma * not_done * next_q
+        return b.rewards.view(-1) + self.config.gamma * not_done * next_q
 
-    def update(self, batch: dict) -> dict[str, float]:
+    def update(self, batch: ReplayBatch) -> dict[str, float]:
         cfg = self.config
         b = self._to_tensors(batch)
         if cfg.obs_norm:
-            self.obs_norm.update(b["obs"])
+            self.obs_norm.update(b.obs)
 
-        target = self.critic_target(b)
-        obs = self._norm(b["obs"])
-        q = self.critic(obs, b["actions"]).view(-1)
+        target = self.td_target(b)
+        obs = self._norm(b.obs)
+        q = self.critic(obs, b.actions).view(-1)
         critic_loss = F.mse_loss(q, target)
         self.critic_optim.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -165,7 +166,7 @@ class DDPG:
     def soft_update(self, tau: float) -> None:
         """target = tau * online + (1 - tau) * target, for parameters and float buffers."""
         for online, target in ((self.actor, self.actor_target),
-                               (self.critic, self.critic_target_net)):
+                               (self.critic, self.critic_target)):
             # Float buffers (batch norm running stats) follow the same rule; integer
             # ones (num_batches_tracked) are bookkeeping and are left alone.
             src = [t for t in (*online.parameters(), *online.buffers()) if t.is_floating_point()]
@@ -179,7 +180,7 @@ class DDPG:
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
             "actor_target": self.actor_target.state_dict(),
-            "critic_target": self.critic_target_net.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
             "actor_optim": self.actor_optim.state_dict(),
             "critic_optim": self.critic_optim.state_dict(),
             "obs_norm": self.obs_norm.state_dict(),
@@ -194,7 +195,7 @@ class DDPG:
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.actor_target.load_state_dict(state["actor_target"])
-        self.critic_target_net.load_state_dict(state["critic_target"])
+        self.critic_target.load_state_dict(state["critic_target"])
         self.actor_optim.load_state_dict(state["actor_optim"])
         self.critic_optim.load_state_dict(state["critic_optim"])
         self.obs_norm.load_state_dict(state["obs_norm"])

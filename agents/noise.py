@@ -5,12 +5,17 @@ half the action range, so sigma means the same thing for every env.
 """
 from __future__ import annotations
 
+import abc
+
 import numpy as np
 
 from .rng import get_rng_state, set_rng_state
 
 
-class _DecayingNoise:
+class ActionNoise(abc.ABC):
+    """Exploration noise: one sample per call, `reset()` at each episode start (as SB3's
+    ActionNoise), with an optional linear decay of sigma over the calls."""
+
     def __init__(self, size: int, sigma: float, seed=None, decay_steps: int = 0,
                  sigma_final: float | None = None):
         self.size = int(size)
@@ -38,8 +43,9 @@ class _DecayingNoise:
         self.step()
         return sample.astype(np.float32)
 
+    @abc.abstractmethod
     def _sample(self, sigma: float) -> np.ndarray:
-        raise NotImplementedError
+        """One draw of the noise at standard deviation `sigma`."""
 
     def state_dict(self) -> dict:
         return {"calls": self.calls, "rng": get_rng_state(self.rng)}
@@ -49,12 +55,12 @@ class _DecayingNoise:
         set_rng_state(self.rng, state["rng"])
 
 
-class GaussianNoise(_DecayingNoise):
+class GaussianNoise(ActionNoise):
     def _sample(self, sigma):
         return sigma * self.rng.standard_normal(self.size)
 
 
-class OrnsteinUhlenbeckNoise(_DecayingNoise):
+class OrnsteinUhlenbeckNoise(ActionNoise):
     """Temporally correlated noise from the DDPG paper: dx = -theta x dt + sigma dW."""
 
     def __init__(self, size: int, sigma: float, theta: float = 0.15, dt: float = 1.0,
@@ -80,8 +86,8 @@ class OrnsteinUhlenbeckNoise(_DecayingNoise):
         self.state = np.asarray(state["ou_state"], dtype=np.float64)
 
 
-class ZeroNoise(_DecayingNoise):
-    """noise="none": same interface, always zero (the rng is kept only for symmetry)."""
+class ZeroNoise(ActionNoise):
+    """noise="none": the same interface, always zero."""
 
     def __init__(self, size: int, seed=None):
         super().__init__(size, 0.0, seed)
@@ -90,7 +96,7 @@ class ZeroNoise(_DecayingNoise):
         return np.zeros(self.size)
 
 
-def make_noise(config, size: int, seed=None) -> _DecayingNoise:
+def make_noise(config, size: int, seed=None) -> ActionNoise:
     if config.noise == "gaussian":
         return GaussianNoise(size, config.noise_sigma, seed=seed,
                              decay_steps=config.noise_decay_steps,

@@ -13,27 +13,6 @@ import sys
 from pathlib import Path
 
 
-def load_policy(checkpoint_path, device: str | None = "cpu"):
-    """(greedy policy, env) from a checkpoint: the env is built as the run trained."""
-    from agents import DDPG, DDPGConfig
-    from arm_mj import checkpoint
-    from arm_mj.gym_env import make_env
-    from arm_mj.training import TrainConfig, _env_kwargs
-
-    state = checkpoint.load(checkpoint_path)
-    cfg = TrainConfig(**state["train_config"])
-    env = make_env(cfg.model, cfg.mode, **_env_kwargs(cfg))
-    if env.observation_space.shape[0] != state["obs_dim"]:
-        raise checkpoint.CheckpointError(
-            f"checkpoint {checkpoint_path} was trained with {state['obs_dim']} observations but "
-            f"{cfg.model} ({cfg.mode}) gives {env.observation_space.shape[0]}: the model file changed"
-        )
-    agent = DDPG(state["obs_dim"], env.action_space.low, env.action_space.high,
-                 DDPGConfig.from_dict(state["agent"]["config"]), device=device)
-    agent.load_state_dict(state["agent"])
-    return (lambda obs: agent.act(obs, explore=False)), env, cfg
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m arm_mj.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -42,10 +21,11 @@ def main(argv=None) -> int:
     parser.add_argument("--out", help="JSON file to write (default: <run dir>/evaluation.json)")
     args = parser.parse_args(argv)
 
-    from arm_mj import evaluation
+    from arm_mj.run.heldout import evaluate
+    from arm_mj.run.policy import load_policy
 
     policy, env, cfg = load_policy(args.checkpoint)
-    summary, results = evaluation.evaluate(env, policy, args.episodes)
+    summary, results = evaluate(env, policy, args.episodes)
     env.close()
     summary = {"checkpoint": str(args.checkpoint), "model": cfg.model, "mode": cfg.mode,
                "goal_mode": cfg.goal_mode, **summary}

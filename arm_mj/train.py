@@ -14,6 +14,7 @@ import dataclasses
 import json
 import sys
 import typing
+from pathlib import Path
 
 
 def _add_dataclass_options(parser: argparse.ArgumentParser, cls, title: str, skip=()) -> None:
@@ -46,12 +47,14 @@ def _overrides(args: argparse.Namespace, cls) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     from agents import DDPGConfig
-    from arm_mj.training import TrainConfig
+    from arm_mj.run.config import TrainConfig
 
     parser = argparse.ArgumentParser(
         prog="python -m arm_mj.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its last checkpoint")
+    parser.add_argument("--resume", metavar="RUN_DIR",
+                        help="continue a run from its last checkpoint; --total-steps extends it, and --device, "
+                             "--eval-every, --checkpoint-every and --video may change")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_dataclass_options(parser, TrainConfig, "run")
     _add_dataclass_options(parser, DDPGConfig, "agent (DDPG)")
@@ -61,24 +64,34 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from agents import DDPGConfig
-    from arm_mj.training import TrainConfig
+    from arm_mj.run.config import TrainConfig
 
-    train_cfg = TrainConfig(**_overrides(args, TrainConfig))
-    if train_cfg.video:
-        from arm_mj.render import choose_gl_backend
+    run_changes, agent_changes = _overrides(args, TrainConfig), _overrides(args, DDPGConfig)
+    if run_changes.get("video"):
+        from arm_mj.render.gl import choose_gl_backend
 
         choose_gl_backend()
-    from arm_mj.training import default_agent_config, train
+    from arm_mj.run.config import default_agent_config
+    from arm_mj.run.training import resume_config, train
 
-    agent_cfg = default_agent_config(train_cfg.mode, **_overrides(args, DDPGConfig))
     if args.resume is None:
+        train_cfg = TrainConfig(**run_changes)
+        agent_cfg = default_agent_config(train_cfg.mode, **agent_changes)
         resolved = train_cfg.resolved()
         print(f"training {resolved.model} ({resolved.mode}, {resolved.goal_mode} goals) for "
               f"{resolved.total_steps:,} steps, seed {resolved.seed}, into {resolved.out}")
         print(agent_cfg.describe())
     else:
-        print(f"resuming {args.resume}")
-    summary = train(train_cfg, agent_cfg, resume=args.resume, progress=not args.no_progress)
+        from arm_mj.run.loop import RunMismatchError
+
+        run_changes["out"] = str(Path(args.resume) if Path(args.resume).is_dir() else Path(args.resume).parent)
+        train_cfg, agent_cfg = resume_config(args.resume, run_changes)
+        changed = sorted(k for k, v in agent_changes.items() if getattr(agent_cfg, k) != v)
+        if changed:
+            raise RunMismatchError(f"--resume cannot change the agent ({', '.join(changed)}): "
+                                   f"start a new run with a fresh --out instead")
+        print(f"resuming {train_cfg.out} to {train_cfg.resolved().total_steps:,} steps")
+    summary = train(train_cfg, agent_cfg, resume=args.resume is not None, progress=not args.no_progress)
     final = summary["final_eval"]
     print(json.dumps({k: final.get(k) for k in ("step", "success_rate", "median_steps_to_success", "mean_final_distance")}))
     print(f"wrote {summary['checkpoint']}, summary.json, episodes.csv, eval.csv, tb/ and plots: "

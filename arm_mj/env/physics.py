@@ -11,7 +11,7 @@ import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper
 
-from arm_mj.models import FINGER_SITE, SENSOR_PREFIX, TARGET_BODY, ArmModel
+from arm_mj.env.models import FINGER_SITE, SENSOR_PREFIX, TARGET_BODY, ArmModel
 
 
 class DivergenceWarning(RuntimeWarning):
@@ -124,7 +124,7 @@ class ArmPhysics(dm_mujoco.Physics):
     def set_action(self, action: np.ndarray) -> None:
         """Apply a normalised action in [-1, 1]^n (already validated and clipped).
 
-        kinematic: joint rates (rad/s), angle += action * dt at the next step, as the seeds.
+        kinematic: joint rates (rad/s), angle += action * dt at the next step, as the tutorial.
         position:  the same rates integrated into the servos' set-points.
         torque:    normalised motor torques, scaled by each motor's gear.
         """
@@ -183,7 +183,7 @@ class ArmPhysics(dm_mujoco.Physics):
         np.minimum(qpos, self._high, out=qpos)
         self._qvel[self._dof_adr] = (qpos - previous) / dt
         if self._any_unlimited:
-            # An unlimited joint wraps, as the seeds' angles do (r %= 2 pi), so it never grows without bound.
+            # An unlimited joint wraps, as the tutorial's angles do (r %= 2 pi), so it never grows without bound.
             qpos[self._unlimited] = np.mod(qpos[self._unlimited] + np.pi, 2 * np.pi) - np.pi
         self._qpos[self._qpos_adr] = qpos
         d.time += dt

@@ -1,5 +1,5 @@
-"""Held-out evaluation: a fixed set of goals and initial poses, the greedy
-policy, and the numbers that say whether the arm learned."""
+"""One episode of a policy on a Gymnasium env, and what it did: the rollout that
+evaluation and video recording both run."""
 
 from __future__ import annotations
 
@@ -7,9 +7,6 @@ import dataclasses
 from typing import Callable
 
 import numpy as np
-
-EVAL_SEED = 2_000_000_000
-"""episode i of the held-out set is reset(seed=EVAL_SEED + i); training seeds stay far below"""
 
 
 @dataclasses.dataclass
@@ -35,7 +32,7 @@ def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], seed: int, on_s
     """One episode of `policy` on a Gymnasium env from reset(seed=seed).
 
     `on_step(env, obs, info)` is called after the reset and after every step
-    (video rendering uses it).
+    (video recording uses it).
     """
     obs, info = env.reset(seed=seed)
     if on_step is not None:
@@ -56,27 +53,3 @@ def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], seed: int, on_s
             at_limit = bool(physics.joints_at_limit().any()) if hasattr(physics, "joints_at_limit") else False
             return EpisodeResult(bool(info["is_success"]), steps, float(info["distance"]), total, first_on_goal,
                                  exits, at_limit)
-
-
-def summarize(results: list[EpisodeResult]) -> dict:
-    successes = [r for r in results if r.success]
-    return {
-        "episodes": len(results),
-        "success_rate": len(successes) / len(results),
-        "median_steps_to_success": float(np.median([r.steps for r in successes])) if successes else None,
-        "median_final_distance": float(np.median([r.final_distance for r in results])),
-        "mean_final_distance": float(np.mean([r.final_distance for r in results])),
-        "mean_return": float(np.mean([r.total_reward for r in results])),
-        "reached_share": float(np.mean([r.first_on_goal is not None for r in results])),
-        "mean_exits_after_reach": float(np.mean([r.exits for r in results])),
-        # The two ways a reaching policy fails, counted over the failed episodes.
-        "failures_never_reached": sum(not r.success and r.first_on_goal is None for r in results),
-        "failures_reached_not_held": sum(not r.success and r.first_on_goal is not None for r in results),
-        "failures_ended_at_joint_limit": sum(not r.success and r.ended_at_limit for r in results),
-    }
-
-
-def evaluate(env, policy, episodes: int = 100, seed: int = EVAL_SEED) -> tuple[dict, list[EpisodeResult]]:
-    """The held-out set: the same goals and poses for every run on the same env."""
-    results = [run_episode(env, policy, seed + i) for i in range(episodes)]
-    return summarize(results), results

@@ -3,6 +3,7 @@ a clear error for a file that is truncated, corrupt or not ours."""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -16,15 +17,15 @@ class CheckpointError(RuntimeError):
     """A checkpoint that cannot be used, with what to do instead."""
 
 
-def save(state: dict, path: str | Path) -> Path:
-    """Write `state` to `path` so that a kill at any moment leaves either the old
-    file or the new one, never half of one: temporary file, fsync, rename."""
+def write_atomically(path: str | Path, write) -> Path:
+    """Call `write(file)` on a temporary file beside `path`, fsync it and rename it over
+    `path`, so that a kill at any moment leaves either the old file or the new one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            torch.save({"format": FORMAT, **state}, f)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -32,6 +33,17 @@ def save(state: dict, path: str | Path) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def write_json(path: str | Path, data) -> Path:
+    """JSON, written atomically."""
+    text = (json.dumps(data, indent=2) + "\n").encode()
+    return write_atomically(path, lambda f: f.write(text))
+
+
+def save(state: dict, path: str | Path) -> Path:
+    """Write a checkpoint atomically."""
+    return write_atomically(path, lambda f: torch.save({"format": FORMAT, **state}, f))
 
 
 def load(path: str | Path, map_location="cpu") -> dict:

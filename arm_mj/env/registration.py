@@ -10,7 +10,7 @@ MODE_NAMES = {"Kinematic": "kinematic", "Position": "position", "Torque": "torqu
 
 
 def default_time_limit(n_joints: int) -> int:
-    """The seeds' episode length: 200 steps for 2 links, 300 for 3 (100 per link)."""
+    """The tutorial's episode length: 200 steps for 2 links, 300 for 3 (100 per link)."""
     return 100 * n_joints
 
 
@@ -28,7 +28,7 @@ GENERIC_ID = "arm_mj/Arm-v0"
 def register_envs() -> None:
     """Register 'arm_mj/<Arm><Mode>-v0' for every bundled arm and mode, and the generic 'arm_mj/Arm-v0'."""
     if GENERIC_ID not in gym.registry:
-        gym.register(id=GENERIC_ID, entry_point="arm_mj.gym_env:ArmReachEnv")
+        gym.register(id=GENERIC_ID, entry_point="arm_mj.env.gym_env:ArmReachEnv")
     for arm_name, model in ARMS.items():
         n_joints = 2 if model == "two_link" else 3
         for mode_name, mode in MODE_NAMES.items():
@@ -36,7 +36,7 @@ def register_envs() -> None:
             if name not in gym.registry:
                 gym.register(
                     id=name,
-                    entry_point="arm_mj.gym_env:ArmReachEnv",
+                    entry_point="arm_mj.env.gym_env:ArmReachEnv",
                     max_episode_steps=default_time_limit(n_joints),
                     kwargs={"model": model, "mode": mode},
                 )

@@ -23,6 +23,23 @@ def _rolling(values: np.ndarray, window: int) -> np.ndarray:
     return np.convolve(values, kernel, mode="valid")
 
 
+def success_panel(ax, title: str) -> None:
+    """The axes of a held-out success curve: percent against environment steps."""
+    ax.set_ylim(-2, 102)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("held-out success (%)")
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+
+
+def read_eval_curve(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """(steps, success in %) of an eval.csv, None when there is none."""
+    if not path.exists():
+        return None
+    evals = _read(path)
+    return (evals["step"], 100 * evals["success_rate"]) if evals else None
+
+
 def plot_run(run_dir: str | Path) -> list[Path]:
     """Write figure5.png (steps and reward per step, per episode) and eval_success.png."""
     import matplotlib
@@ -49,15 +66,11 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         written.append(run_dir / "figure5.png")
         fig.savefig(written[-1], dpi=110)
         plt.close(fig)
-    evals = _read(run_dir / "eval.csv")
-    if evals:
+    curve = read_eval_curve(run_dir / "eval.csv")
+    if curve is not None:
         fig, ax = plt.subplots(figsize=(7, 3.5))
-        ax.plot(evals["step"], 100 * evals["success_rate"], marker="o", color="C2")
-        ax.set_ylim(-2, 102)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("held-out success (%)")
-        ax.grid(alpha=0.3)
-        ax.set_title(f"{run_dir.name}: held-out evaluation, greedy policy")
+        ax.plot(*curve, marker="o", color="C2")
+        success_panel(ax, f"{run_dir.name}: held-out evaluation, greedy policy")
         fig.tight_layout()
         written.append(run_dir / "eval_success.png")
         fig.savefig(written[-1], dpi=110)

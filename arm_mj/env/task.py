@@ -1,5 +1,5 @@
 """The reach task, in dm_control's three verbs: initialise an episode, observe,
-reward. The only copy of the seeds' observation, reward and hold rule; the
+reward. The only copy of the tutorial's observation, reward and hold rule; the
 dm_env and Gymnasium environments both call it."""
 
 from __future__ import annotations
@@ -7,22 +7,21 @@ from __future__ import annotations
 import collections
 import math
 
-import mujoco
 import numpy as np
 from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from arm_mj.kinematic import forward_kinematics
-from arm_mj.models import ArmModel
-from arm_mj.physics import ArmPhysics
+from arm_mj.env.kinematic import forward_kinematics
+from arm_mj.env.models import ArmModel
+from arm_mj.env.physics import ArmPhysics
 
 GOAL_MODES = ("random", "fixed", "square", "moving")
-REWARD_TYPES = ("seeds", "tolerance")
+REWARD_TYPES = ("tutorial", "tolerance")
 MAX_JOINT_SPEED = 20.0
 """rad/s: observed joint velocities saturate here, as a real encoder's rate estimate does,
 so the observation has finite bounds (the arms move at a few rad/s)"""
-SEED_GOAL = (-0.1, -0.1)
+TUTORIAL_GOAL = (-0.1, -0.1)
 """the tutorial's goal, (100, 100) px with the base at (200, 200) px, in metres"""
 
 
@@ -42,15 +41,15 @@ def reachable_annulus(arm: ArmModel, samples: int = 20000) -> tuple[float, float
 class ReachTask(base.Task):
     """Move the finger into the goal square and hold it there.
 
-    Observation (4n + 1 values, the seeds' layout): the n joint points after the
+    Observation (4n + 1 values, the tutorial's layout): the n joint points after the
     base / R, the n vectors goal - point / 2R, the on-goal flag; joint
     velocities (rad/s) are appended when `velocities` is true (the default for
     the dynamic modes).
-    Reward ('seeds'): -|goal - finger| / 2R, plus 1 on each step the finger is
+    Reward ('tutorial'): -|goal - finger| / 2R, plus 1 on each step the finger is
     strictly inside the goal square. ('tolerance'): dm_control's
     `rewards.tolerance` of the distance, 1 inside the square's half side,
     falling off as a Gaussian over a margin of R.
-    Termination: after `hold_steps` + 1 consecutive on-goal steps (the seeds'
+    Termination: after `hold_steps` + 1 consecutive on-goal steps (the tutorial's
     `on_goal > 50`); the counter restarts the step the finger leaves.
     The goal mode 'moving' never terminates: the goal circles the base at
     `goal_speed` m/s and `info()['tracking_error']` reports the distance.
@@ -60,10 +59,10 @@ class ReachTask(base.Task):
         self,
         arm: ArmModel,
         goal_mode: str = "random",
-        goal=SEED_GOAL,
+        goal=TUTORIAL_GOAL,
         goal_speed: float = 0.05,
         hold_steps: int = 50,
-        reward: str = "seeds",
+        reward: str = "tutorial",
         velocities: bool | None = None,
         goal_size: float = 0.04,
         random=None,
@@ -75,6 +74,8 @@ class ReachTask(base.Task):
         if hold_steps < 0:
             raise ValueError(f"hold_steps must be >= 0, got {hold_steps}")
         super().__init__(random=random)
+        self._generator = np.random.RandomState(random) if not isinstance(
+            random, (np.random.RandomState, np.random.Generator)) else random
         self.arm = arm
         self.goal_mode = goal_mode
         self.fixed_goal = np.asarray(goal, dtype=float).reshape(2)
@@ -93,26 +94,34 @@ class ReachTask(base.Task):
         self.r_min, self.r_max = reachable_annulus(arm)
         self._ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
         self.obs_size = 4 * self.n + 1 + (self.n if self.velocities else 0)
-        self._obs = np.zeros(self.obs_size)
         self._layout, self._base_offset = self._observation_layout(np.zeros(2))
         self._action = np.empty(self.n)
         self._circle = (0.0, 0.0, 0.0, 1.0)  # moving goal: radius, phase, angular speed, direction
-        self._reset_status()
+        self.restart_count()
 
     # --- episode --------------------------------------------------------------------------
+
+    @property
+    def random(self):
+        """The generator every random draw of an episode comes from: a numpy
+        `RandomState` (dm_control's) or `Generator` (Gymnasium's); the task only calls `uniform`."""
+        return self._generator
+
+    @random.setter
+    def random(self, generator) -> None:
+        self._generator = generator
 
     def initialize_episode(self, physics: ArmPhysics) -> None:
         physics.start_episode()
         self._layout, self._base_offset = self._observation_layout(physics.base)
         physics.set_joint_angles(self.random.uniform(self._ranges[:, 0], self._ranges[:, 1]))
         physics.set_target(self._sample_goal(physics))
-        self.start_from_current(physics)
+        self.restart_count()
 
-    def start_from_current(self, physics: ArmPhysics) -> None:
-        """Start the episode's bookkeeping from the pose and goal now in `physics`."""
-        mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
-        self._reset_status()
-        self._measure(physics)
+    def restart_count(self) -> None:
+        """Start the hold counter and the step count of a new episode."""
+        self.hold = 0
+        self.steps = 0
 
     def sample_goal(self) -> np.ndarray:
         """A goal drawn as this task's goal mode draws one (moving: the start of its path)."""
@@ -152,7 +161,7 @@ class ReachTask(base.Task):
                 f"action {action.tolist()} contains NaN or infinity: the agent produced an invalid "
                 f"command; check its network outputs (actions must be finite, in [-1, 1])"
             )
-        # Out-of-range actions are clipped to [-1, 1], as the seeds do.
+        # Out-of-range actions are clipped to [-1, 1], as the tutorial does.
         clipped = self._action
         np.maximum(action, -1.0, out=clipped)
         np.minimum(clipped, 1.0, out=clipped)
@@ -161,42 +170,25 @@ class ReachTask(base.Task):
     def after_step(self, physics: ArmPhysics) -> None:
         if self.goal_mode == "moving":
             physics.set_target(self._moving_goal(physics.data.time))
-        self._measure(physics)
-        self.hold = self.hold + 1 if self.on_goal else 0
+        self.hold = self.hold + 1 if self.on_goal(physics) else 0
         self.steps += 1
 
-    def refresh(self, physics: ArmPhysics) -> None:
-        """Re-measure after the goal was moved from outside (the play demo's mouse),
-        without counting a step. Needs positions up to date (mj_forward)."""
-        self._measure(physics)
+    # --- measurements, from the physics given -----------------------------------------------
 
-    def _reset_status(self) -> None:
-        self._terms, self._reward = {}, 0.0
-        self.hold = 0
-        self.steps = 0
-        self.on_goal = False
-        self.distance = 0.0
-
-    def _measure(self, physics: ArmPhysics) -> None:
-        """Everything the step reports, computed once from the state after the step."""
+    def finger_to_goal(self, physics: ArmPhysics) -> tuple[float, float]:
+        """(dx, dy): goal minus finger (m), from the sensors of the last step."""
         sensed = physics.sensed_positions
-        obs, n = self._obs, self.n
-        # Points / R and (goal - point) / 2R in one product with the sensed positions.
-        np.matmul(self._layout, sensed, out=obs[: 4 * n])
-        if self._base_offset is not None:
-            obs[: 2 * n] += self._base_offset
-        finger, goal = 3 * (n - 1), 3 * n
-        dx = sensed.item(goal) - sensed.item(finger)
-        dy = sensed.item(goal + 1) - sensed.item(finger + 1)
-        self.on_goal = abs(dx) < self.half_size and abs(dy) < self.half_size
-        self.distance = math.hypot(dx, dy)
-        obs[4 * n] = 1.0 if self.on_goal else 0.0
-        if self.velocities:
-            speed = obs[4 * n + 1 :]
-            np.maximum(physics.sensed_velocities, -MAX_JOINT_SPEED, out=speed)
-            np.minimum(speed, MAX_JOINT_SPEED, out=speed)
-        self._terms = self._reward_terms()
-        self._reward = float(sum(self._terms.values()))
+        finger, goal = 3 * (self.n - 1), 3 * self.n
+        return sensed.item(goal) - sensed.item(finger), sensed.item(goal + 1) - sensed.item(finger + 1)
+
+    def on_goal(self, physics: ArmPhysics) -> bool:
+        """The finger is strictly inside the goal square."""
+        dx, dy = self.finger_to_goal(physics)
+        return abs(dx) < self.half_size and abs(dy) < self.half_size
+
+    def distance(self, physics: ArmPhysics) -> float:
+        """Finger-to-goal distance (m)."""
+        return math.hypot(*self.finger_to_goal(physics))
 
     def _observation_layout(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values."""
@@ -213,8 +205,19 @@ class ReachTask(base.Task):
     # --- observation, reward, termination ---------------------------------------------------
 
     def flat_observation(self, physics: ArmPhysics) -> np.ndarray:
-        """The observation as one vector, in the seeds' layout (velocities last)."""
-        return self._obs.copy()
+        """The observation as one vector, in the tutorial's layout (velocities last)."""
+        n = self.n
+        obs = np.empty(self.obs_size)
+        # Points / R and (goal - point) / 2R in one product with the sensed positions.
+        np.matmul(self._layout, physics.sensed_positions, out=obs[: 4 * n])
+        if self._base_offset is not None:
+            obs[: 2 * n] += self._base_offset
+        obs[4 * n] = 1.0 if self.on_goal(physics) else 0.0
+        if self.velocities:
+            speed = obs[4 * n + 1 :]
+            np.maximum(physics.sensed_velocities, -MAX_JOINT_SPEED, out=speed)
+            np.minimum(speed, MAX_JOINT_SPEED, out=speed)
+        return obs
 
     def get_observation(self, physics: ArmPhysics) -> collections.OrderedDict:
         obs = self.flat_observation(physics)
@@ -249,21 +252,19 @@ class ReachTask(base.Task):
     def action_spec(self, physics: ArmPhysics) -> specs.BoundedArray:
         return specs.BoundedArray((self.n,), np.float64, -1.0, 1.0, name="action")
 
-    def reward_terms(self) -> dict[str, float]:
-        """The reward's terms for the current step; `get_reward` is exactly their sum."""
-        return dict(self._terms)
-
-    def _reward_terms(self) -> dict[str, float]:
+    def reward_terms(self, physics: ArmPhysics) -> dict[str, float]:
+        """The reward's terms for the current state; `get_reward` is exactly their sum."""
+        distance = self.distance(physics)
         if self.reward_type == "tolerance":
-            value = rewards.tolerance(self.distance, bounds=(0.0, self.half_size), margin=self.reach)
+            value = rewards.tolerance(distance, bounds=(0.0, self.half_size), margin=self.reach)
             return {"reward_tolerance": float(value)}
         return {
-            "reward_distance": -self.distance / (2 * self.reach),
-            "reward_on_goal": 1.0 if self.on_goal else 0.0,
+            "reward_distance": -distance / (2 * self.reach),
+            "reward_on_goal": 1.0 if self.on_goal(physics) else 0.0,
         }
 
     def get_reward(self, physics: ArmPhysics) -> float:
-        return self._reward
+        return float(sum(self.reward_terms(physics).values()))
 
     @property
     def succeeded(self) -> bool:
@@ -278,14 +279,15 @@ class ReachTask(base.Task):
         return None
 
     def info(self, physics: ArmPhysics) -> dict:
+        distance = self.distance(physics)
         info = {
-            "distance": self.distance,
-            "on_goal": self.on_goal,
+            "distance": distance,
+            "on_goal": self.on_goal(physics),
             "hold": self.hold,
             "is_success": self.succeeded,
             "diverged": physics.diverged,
-            **self.reward_terms(),
+            **self.reward_terms(physics),
         }
         if self.goal_mode == "moving":
-            info["tracking_error"] = self.distance
+            info["tracking_error"] = distance
         return info

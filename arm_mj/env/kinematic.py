@@ -1,4 +1,4 @@
-"""The seeds' arm in numpy: trigonometric forward kinematics and angle += action * dt.
+"""The tutorial's arm in numpy: trigonometric forward kinematics and angle += action * dt.
 
 This is the oracle the MuJoCo arm is checked against (tests/test_kinematic.py):
 nothing here imports MuJoCo.
@@ -12,7 +12,7 @@ import numpy as np
 def forward_kinematics(angles, link_lengths) -> np.ndarray:
     """Joint points after the base for relative joint angles, base at the origin.
 
-    The seeds' formula, for any number of links: point k is the sum over links
+    The tutorial's formula, for any number of links: point k is the sum over links
     i <= k of L_i (cos, sin)(q_0 + ... + q_i). Accepts a batch: angles of shape
     (..., n) give points of shape (..., n, 2) (elbow, ..., finger).
     """
@@ -24,7 +24,7 @@ def forward_kinematics(angles, link_lengths) -> np.ndarray:
 
 
 class KinematicArm:
-    """The seeds' arm: angles integrate the action, clipped to the joint limits."""
+    """The tutorial's arm: angles integrate the action, clipped to the joint limits."""
 
     def __init__(self, link_lengths, joint_ranges, dt: float = 0.1):
         self.link_lengths = np.asarray(link_lengths, dtype=float)
@@ -35,7 +35,7 @@ class KinematicArm:
     def step(self, action) -> np.ndarray:
         action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
         angles = np.clip(self.angles + action * self.dt, self.joint_ranges[:, 0], self.joint_ranges[:, 1])
-        # Unlimited joints wrap, as the seeds' `r %= 2 pi` (here into [-pi, pi)).
+        # Unlimited joints wrap, as the tutorial's `r %= 2 pi` (here into [-pi, pi)).
         free = np.isinf(self.joint_ranges[:, 1])
         angles[free] = np.mod(angles[free] + np.pi, 2 * np.pi) - np.pi
         self.angles = angles

@@ -35,13 +35,13 @@ def assets_dir() -> Path:
     source checkout or an editable install they sit at the repository's top
     level (assets/).
     """
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "assets", here.parent / "assets"):
+    package = Path(__file__).resolve().parent.parent  # arm_mj/
+    for candidate in (package / "assets", package.parent / "assets"):
         if (candidate / "two_link.xml").is_file():
             return candidate
     raise FileNotFoundError(
-        f"arm_mj's bundled models are missing: looked in {here / 'assets'} and "
-        f"{here.parent / 'assets'}. Reinstall arm_mj (pip install .)."
+        f"arm_mj's bundled models are missing: looked in {package / 'assets'} and "
+        f"{package.parent / 'assets'}. Reinstall arm_mj (pip install .)."
     )
 
 

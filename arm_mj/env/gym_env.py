@@ -1,0 +1,181 @@
+"""The Gymnasium interface: a thin adapter over the same physics, task and step
+function as the dm_env environment (arm_mj.env.dm_environment)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from dm_control.rl import control
+from gymnasium import spaces
+
+from arm_mj.env.dm_environment import CONTROL_DT, build
+from arm_mj.env.models import load_arm
+from arm_mj.env.registration import GENERIC_ID, default_time_limit
+from arm_mj.env.step import advance
+from arm_mj.env.task import TUTORIAL_GOAL
+
+
+class ArmReachEnv(gym.Env):
+    """Reach a goal with a planar MuJoCo arm and hold the finger on it.
+
+    ## Description
+
+    The tutorial's reaching task on a MuJoCo arm of n hinge joints about z, each
+    link 0.1 m in the bundled arms (reach R = sum of the links). The finger must
+    enter a 0.04 m goal square and stay strictly inside it.
+
+    ## Action Space
+
+    `Box(-1, 1, (n,), float32)`. kinematic: joint rates in rad/s (angle +=
+    action x dt, as the tutorial); position: the same rates integrated into the
+    servos' set-points; torque: normalised motor torques (x each motor's gear,
+    N m). Out-of-range values are clipped to [-1, 1]; NaN or infinite values
+    raise `ValueError`.
+
+    ## Observation Space
+
+    `Box(float64)` of 4n + 1 values, the tutorial's layout, plus n with
+    velocities:
+
+    | index | observation | unit |
+    |---|---|---|
+    | 0 .. 2n-1 | the n joint points after the base (elbow, ..., finger), x then y | m / R |
+    | 2n .. 4n-1 | goal minus each of those points | m / 2R |
+    | 4n | 1 while the finger is on the goal, else 0 | - |
+    | 4n+1 .. 5n | joint velocities, saturated at +-20 (when `velocities`) | rad/s |
+
+    ## Rewards
+
+    `reward="tutorial"`: -|goal - finger| / 2R (`info["reward_distance"]`),
+    plus 1 on each step the finger is on the goal (`info["reward_on_goal"]`).
+    `reward="tolerance"`: dm_control's `rewards.tolerance` of the distance, 1
+    within the square's half side, a Gaussian fall-off over a margin of R
+    (`info["reward_tolerance"]`). The reward is exactly the sum of its terms.
+
+    ## Starting State
+
+    Joint angles uniform over each joint's range (+-pi for an unlimited joint),
+    at rest; the goal drawn by `goal_mode`: `random`, area-uniform over the
+    reachable annulus; `fixed`, at `goal`; `square`, uniform over the square of
+    side 2R (the tutorial's goals, unreachable corners included); `moving`, on
+    a circle about the base at `goal_speed` m/s.
+    `reset(options={"goal": (x, y), "joint_angles": [...]})` starts from a
+    given goal and pose.
+
+    ## Episode End
+
+    Termination: the hold rule, `hold_steps` + 1 consecutive on-goal steps
+    (`info["is_success"]`); never for `moving`. Truncation: the time limit
+    (`max_episode_steps`: 200 steps for 2 links, 300 for 3), or a diverged
+    simulation (`info["diverged"]`, with a `DivergenceWarning`).
+
+    ## Arguments
+
+    | argument | default | meaning |
+    |---|---|---|
+    | model | "two_link" | bundled arm name or path to an MJCF arm |
+    | mode | "torque" | kinematic, position or torque |
+    | goal_mode | "random" | random, fixed, square or moving |
+    | goal | (-0.1, -0.1) | the fixed goal (m), the tutorial's |
+    | goal_speed | 0.05 | speed of the moving goal (m/s) |
+    | hold_steps | 50 | the hold rule's count |
+    | reward | "tutorial" | tutorial or tolerance |
+    | velocities | None | append joint velocities (None: in the dynamic modes) |
+    | control_dt | 0.1 | seconds per action |
+    | physics_dt | None | MuJoCo timestep in the dynamic modes (None: the model's, 5 ms) |
+    | render_mode | None | "rgb_array" or None |
+    | width, height, camera | 320, 240, "top" | frames of `render()` |
+
+    ## Version History
+
+    - v0: first release (see CHANGELOG.md).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / CONTROL_DT)}
+
+    def __init__(
+        self,
+        model: str = "two_link",
+        mode: str = "torque",
+        *,
+        goal_mode: str = "random",
+        goal=TUTORIAL_GOAL,
+        goal_speed: float = 0.05,
+        hold_steps: int = 50,
+        reward: str = "tutorial",
+        velocities: bool | None = None,
+        control_dt: float = CONTROL_DT,
+        physics_dt: float | None = None,
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+        camera: str = "top",
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode '{render_mode}' is not supported: use 'rgb_array' or None")
+        self.physics, self.task = build(
+            model,
+            mode,
+            control_dt=control_dt,
+            physics_dt=physics_dt,
+            goal_mode=goal_mode,
+            goal=goal,
+            goal_speed=goal_speed,
+            hold_steps=hold_steps,
+            reward=reward,
+            velocities=velocities,
+        )
+        self.n_sub_steps = control.compute_n_steps(control_dt, self.physics.timestep())
+        low, high = self.task.observation_bounds()
+        self.observation_space = spaces.Box(low, high, dtype=np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.task.n,), dtype=np.float32)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / control_dt}
+        self.render_mode = render_mode
+        self.render_size = (width, height, camera)
+        self._renderer = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        # The task draws every random number of the episode from the env's generator.
+        self.task.random = self.np_random
+        options = options or {}
+        with self.physics.reset_context():
+            self.task.initialize_episode(self.physics)
+            if "joint_angles" in options:
+                self.physics.set_joint_angles(options["joint_angles"])
+            if "goal" in options:
+                self.physics.set_target(options["goal"])
+        return self.task.flat_observation(self.physics), self.task.info(self.physics)
+
+    def step(self, action):
+        outcome = advance(self.physics, self.task, action, self.n_sub_steps)
+        observation, info = self.task.flat_observation(self.physics), self.task.info(self.physics)
+        return observation, outcome.reward, outcome.terminated, outcome.truncated, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; make the env with render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            # Imported on the first frame: MuJoCo's GL context is needed only when frames are asked for.
+            from arm_mj.env.frames import FrameRenderer
+
+            width, height, camera = self.render_size
+            self._renderer = FrameRenderer(self.physics.model.ptr, width=width, height=height, camera=camera)
+        return self._renderer.render(self.physics.data.ptr, on_goal=self.task.on_goal(self.physics))
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def make_env(model: str = "two_link", mode: str = "torque", max_episode_steps: int | None = None, **kwargs) -> gym.Env:
+    """`gym.make` for any arm, bundled or a user's MJCF path, with the tutorial's time
+    limit for its number of links unless `max_episode_steps` is given."""
+    from arm_mj.env.registration import register_envs
+
+    register_envs()
+    if max_episode_steps is None:
+        max_episode_steps = default_time_limit(load_arm(model, "kinematic").n_joints)
+    return gym.make(GENERIC_ID, model=model, mode=mode, max_episode_steps=max_episode_steps, **kwargs)

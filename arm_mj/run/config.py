@@ -1,0 +1,84 @@
+"""The training run's configuration: one dataclass, every field documented, and the
+defaults the plain command uses per arm and actuator mode."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from agents import DDPGConfig
+
+DEFAULT_STEPS = {
+    ("two_link", "kinematic"): 80_000,
+    ("two_link", "position"): 80_000,
+    ("two_link", "torque"): 80_000,
+    ("three_link", "kinematic"): 150_000,
+    ("three_link", "position"): 250_000,
+    ("three_link", "torque"): 250_000,
+}
+"""the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches)"""
+
+MIN_EVAL_EVERY = 5_000
+"""floor on the default evaluation interval: one held-out evaluation costs up to
+100 x 200 greedy steps, so a tenth of a tiny budget would spend the run evaluating"""
+
+MODE_AGENT_DEFAULTS: dict[str, dict] = {
+    # The kinematic arm's action is a joint displacement. An actor that keeps
+    # chasing a flat critic on the goal chatters off it: its rate decays to the
+    # DDPG paper's 1e-4. A policy pressing a folded joint on its stop never sees
+    # what unfolding does, as Gaussian noise around a saturated action stays on
+    # that side: one exploring step in ten is uniform (benchmarks/RESULTS.md,
+    # "The kinematic arm").
+    "kinematic": {"actor_lr_final": 1e-4, "actor_lr_decay_updates": 60_000, "random_eps": 0.1},
+}
+"""DDPGConfig fields the plain command sets per actuator mode, under any the user gives"""
+
+
+def default_agent_config(mode: str, **overrides) -> DDPGConfig:
+    """The agent config the plain command uses for `mode`, with `overrides` on top."""
+    return DDPGConfig(**{**MODE_AGENT_DEFAULTS.get(mode, {}), **overrides})
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    model: str = "two_link"
+    """bundled arm name (two_link, three_link) or path to an MJCF arm"""
+    mode: str = "kinematic"
+    """actuator mode: kinematic, position or torque"""
+    goal_mode: str = "random"
+    """goal sampling: random, fixed, square or moving"""
+    total_steps: int | None = None
+    """environment steps to train for (None: the default budget of this arm and mode)"""
+    seed: int = 0
+    """seeds the environment, the networks, the noise and the replay sampling"""
+    out: str | None = None
+    """run directory (None: runs/<model>-<mode>-<goal_mode>-s<seed>)"""
+    eval_every: int | None = None
+    """environment steps between held-out evaluations (None: a tenth of the budget, at least MIN_EVAL_EVERY)"""
+    eval_episodes: int = 100
+    """held-out goals per evaluation"""
+    checkpoint_every: int = 10_000
+    """environment steps between checkpoints (written at the next episode end)"""
+    hold_steps: int = 50
+    """the hold rule: terminate after hold_steps + 1 consecutive on-goal steps"""
+    control_dt: float = 0.1
+    """seconds per action"""
+    device: str | None = None
+    """torch device (None: cuda when available, else cpu)"""
+    video: bool = False
+    """write a short evaluation clip at each evaluation (needs off-screen OpenGL)"""
+
+    def resolved(self) -> "TrainConfig":
+        """Every None replaced by the default it stands for."""
+        arm = Path(self.model).stem
+        steps = self.total_steps if self.total_steps is not None else DEFAULT_STEPS.get((arm, self.mode), 200_000)
+        return dataclasses.replace(
+            self,
+            total_steps=steps,
+            out=self.out or f"runs/{arm}-{self.mode}-{self.goal_mode}-s{self.seed}",
+            eval_every=self.eval_every if self.eval_every is not None else max(steps // 10, MIN_EVAL_EVERY),
+        )
+
+    def env_kwargs(self) -> dict:
+        """The Gymnasium env's keyword arguments this run trains and evaluates with."""
+        return dict(goal_mode=self.goal_mode, hold_steps=self.hold_steps, control_dt=self.control_dt)

@@ -1,0 +1,64 @@
+"""Held-out evaluation: a fixed set of goals and initial poses, the greedy
+policy, and the numbers that say whether the arm learned."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from arm_mj.env.rollout import EpisodeResult, run_episode
+
+EVAL_SEED = 2_000_000_000
+"""episode i of the held-out set is reset(seed=EVAL_SEED + i); training seeds stay far below"""
+
+EVAL_FIELDS = ("success_rate", "median_steps_to_success", "mean_final_distance", "mean_return")
+"""the summary values a training run writes to eval.csv"""
+
+
+def summarize(results: list[EpisodeResult]) -> dict:
+    successes = [r for r in results if r.success]
+    return {
+        "episodes": len(results),
+        "success_rate": len(successes) / len(results),
+        "median_steps_to_success": float(np.median([r.steps for r in successes])) if successes else None,
+        "median_final_distance": float(np.median([r.final_distance for r in results])),
+        "mean_final_distance": float(np.mean([r.final_distance for r in results])),
+        "mean_return": float(np.mean([r.total_reward for r in results])),
+        "reached_share": float(np.mean([r.first_on_goal is not None for r in results])),
+        "mean_exits_after_reach": float(np.mean([r.exits for r in results])),
+        # The two ways a reaching policy fails, counted over the failed episodes.
+        "failures_never_reached": sum(not r.success and r.first_on_goal is None for r in results),
+        "failures_reached_not_held": sum(not r.success and r.first_on_goal is not None for r in results),
+        "failures_ended_at_joint_limit": sum(not r.success and r.ended_at_limit for r in results),
+    }
+
+
+def evaluate(env, policy, episodes: int = 100, seed: int = EVAL_SEED) -> tuple[dict, list[EpisodeResult]]:
+    """The held-out set: the same goals and poses for every run on the same env."""
+    results = [run_episode(env, policy, seed + i) for i in range(episodes)]
+    return summarize(results), results
+
+
+class HeldOutEvaluator:
+    """The training loop's evaluator for an arm: the held-out set on its own env.
+
+    Stateless between calls (every evaluation replays the same seeds), so a
+    resumed run evaluates exactly as an uninterrupted one.
+    """
+
+    fields = EVAL_FIELDS
+
+    def __init__(self, env, episodes: int = 100):
+        self.env, self.episodes = env, episodes
+
+    def __call__(self, policy, step: int) -> dict:
+        summary, _ = evaluate(self.env, policy, self.episodes)
+        return summary
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+    def close(self) -> None:
+        self.env.close()

@@ -1,0 +1,307 @@
+"""The one training loop: act, store, learn; evaluate on a schedule; checkpoint
+atomically at episode ends; resume exactly.
+
+Every script that trains (the train CLI, the sweeps, the dm_control bridge,
+the speed benchmark) calls `train_agent` with an env factory and an evaluator;
+only those two differ between them.
+"""
+
+from __future__ import annotations
+
+import collections
+import csv
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Callable, Protocol
+
+import numpy as np
+
+from agents import DDPG, DDPGConfig, ReplayBuffer
+from agents.rng import get_rng_state, set_rng_state
+from arm_mj.run import checkpoint
+
+EPISODE_FIELDS = ("episode", "step", "length", "return", "reward_per_step", "success", "final_distance")
+
+
+class Evaluator(Protocol):
+    """Scores a greedy policy; what it returns under `fields` goes to eval.csv."""
+
+    fields: tuple[str, ...]
+
+    def __call__(self, policy: Callable[[np.ndarray], np.ndarray], step: int) -> dict: ...
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, state: dict) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class RunMismatchError(ValueError):
+    """A run directory holds a run that this call cannot continue."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Schedule:
+    total_steps: int
+    """environment steps to train for"""
+    eval_steps: tuple[int, ...]
+    """the evaluator runs once the step count reaches each of these"""
+    checkpoint_every: int
+    """environment steps between checkpoints (each written at the next episode end)"""
+
+    @classmethod
+    def every(cls, total_steps: int, eval_every: int, checkpoint_every: int) -> "Schedule":
+        """Evaluate every `eval_every` steps and at the end."""
+        return cls(total_steps, tuple(range(eval_every, total_steps, eval_every)) + (total_steps,), checkpoint_every)
+
+
+@dataclasses.dataclass
+class RunResult:
+    steps: int
+    episodes: int
+    eval_rows: list[dict]
+    wall_time_s: float
+    """the whole run, evaluations included, summed over resumes"""
+    learning_time_s: float
+    """time in steps that updated the agent, evaluations excluded, summed over resumes"""
+
+
+class Collector:
+    """Steps one env and stores its transitions: uniform random actions before
+    `learning_starts`, then the agent's noisy ones.
+
+    Counts transitions, so a batch of envs can stand in for the one env; keeps
+    the state of the env's generator before each episode's reset, the point
+    from which a resumed run replays that episode.
+    """
+
+    num_envs = 1
+
+    def __init__(self, env, agent: DDPG, buffer: ReplayBuffer, seed: int | None):
+        self.env, self.agent, self.buffer = env, agent, buffer
+        self.rng_state_at_episode_start = None
+        self.obs, _ = env.reset(seed=seed)
+        agent.reset_noise()
+        self.episode_return, self.episode_length = 0.0, 0
+
+    def restart_episode(self) -> None:
+        """Begin a new episode from the env's generator as it is now (after restoring it on resume)."""
+        self.obs, _ = self.env.reset()
+        self.agent.reset_noise()
+        self.episode_return, self.episode_length = 0.0, 0
+
+    @property
+    def between_episodes(self) -> bool:
+        """No episode is under way: a checkpoint taken now resumes exactly."""
+        return self.episode_length == 0
+
+    def collect(self, random_actions: bool) -> list[tuple[int, float, dict]]:
+        """One step of every env; returns (length, return, last info) of each episode that ended."""
+        agent = self.agent
+        action = agent.random_action() if random_actions else agent.act(self.obs, explore=True)
+        next_obs, reward, terminated, truncated, info = self.env.step(action)
+        self.buffer.add(self.obs, action, reward, next_obs, terminated, truncated)
+        self.obs = next_obs
+        self.episode_return += float(reward)
+        self.episode_length += 1
+        if not (terminated or truncated):
+            return []
+        finished = [(self.episode_length, self.episode_return, info)]
+        self.rng_state_at_episode_start = get_rng_state(self.env.unwrapped.np_random)
+        self.restart_episode()
+        return finished
+
+
+class CsvLog:
+    """Rows appended to a CSV; on resume, only the rows at or before the checkpoint's step are kept."""
+
+    def __init__(self, path: Path, fields, keep_until: int | None):
+        self.path, self.fields = path, fields
+        rows = []
+        if keep_until is not None and path.exists():
+            with path.open() as f:
+                rows = [r for r in csv.DictReader(f) if int(r["step"]) <= keep_until]
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fields)
+            writer.writeheader()
+            writer.writerows(rows)
+        self.rows = rows
+
+    def append(self, row: dict) -> None:
+        self.rows.append(row)
+        with self.path.open("a", newline="") as f:
+            csv.DictWriter(f, self.fields).writerow(row)
+
+
+def _same(a: dict, b: dict) -> list[str]:
+    """Keys whose values differ once both are as JSON stores them (tuples read back as lists)."""
+    a, b = json.loads(json.dumps(a)), json.loads(json.dumps(b))
+    return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+
+
+def train_agent(
+    make_env: Callable[[], object],
+    agent_cfg: DDPGConfig,
+    evaluator: Evaluator,
+    out: str | Path,
+    schedule: Schedule,
+    *,
+    seed: int,
+    env_seed: int | None = None,
+    device: str | None = None,
+    resume: bool = False,
+    run_config: dict | None = None,
+    buffer_capacity: int | None = None,
+    progress: bool = True,
+    on_evaluation: Callable[[int, dict], None] | None = None,
+) -> RunResult:
+    """Train DDPG on `make_env()` under `schedule`, writing into `out`.
+
+    Writes episodes.csv, eval.csv (step, wall time and the evaluator's fields),
+    TensorBoard scalars in tb/ and checkpoint.pt (atomically, at episode ends).
+    With `resume`, continues from out/checkpoint.pt exactly as an uninterrupted
+    run would have gone on; the checkpoint's agent config must equal `agent_cfg`.
+    `run_config` (JSON-able) is stored in the checkpoint for whoever loads it.
+    `env_seed` seeds the training env's first reset (default: `seed`; None keeps
+    the env's own seeding, as a dm_control task seeded at construction).
+    """
+    from torch.utils.tensorboard import SummaryWriter
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    state = checkpoint.load(out) if resume else None
+    if state is not None:
+        changed = _same(state["agent"]["config"], agent_cfg.to_dict())
+        if changed:
+            raise RunMismatchError(
+                f"{out} holds a run trained with another agent config (differs in {', '.join(changed)}); "
+                f"resuming it would mix two learners: give this run its own directory")
+        if state["step"] > schedule.total_steps:
+            raise RunMismatchError(
+                f"{out} has already trained {state['step']:,} steps, more than the {schedule.total_steps:,} asked "
+                f"for: ask for at least {state['step']:,} steps to extend it")
+
+    env = make_env()
+    obs_dim, act_space = env.observation_space.shape[0], env.action_space
+    agent = DDPG(obs_dim, act_space.low, act_space.high, agent_cfg, device=device, seed=seed)
+    capacity = buffer_capacity or agent_cfg.buffer_size
+    buffer = ReplayBuffer(capacity, obs_dim, act_space.shape[0], seed=seed + 1)
+
+    step, episode, wall_before, learning_before = 0, 0, 0.0, 0.0
+    recent = collections.deque(maxlen=20)  # (return, success) of the last episodes, for the progress bar
+    if state is not None:
+        agent.load_state_dict(state["agent"])
+        buffer.load_state_dict(state["buffer"])
+        evaluator.load_state_dict(state.get("evaluator", {}))
+        step, episode, wall_before = state["step"], state["episode"], state["wall_time_s"]
+        learning_before = state.get("learning_time_s", 0.0)
+        recent.extend(tuple(r) for r in state["recent"])
+    episodes_csv = CsvLog(out / "episodes.csv", EPISODE_FIELDS, step if state else None)
+    eval_csv = CsvLog(out / "eval.csv", ("step", *evaluator.fields, "wall_time_s"), step if state else None)
+    writer = SummaryWriter(str(out / "tb"), purge_step=step if state else None)
+
+    collector = Collector(env, agent, buffer, seed=seed if env_seed is None else env_seed)
+    if state is not None:
+        # Checkpoints are taken at episode ends, so the run continues with a fresh
+        # episode drawn from the environment's generator as it was then.
+        if state["env_rng"] is not None:
+            set_rng_state(env.unwrapped.np_random, state["env_rng"])
+        collector.restart_episode()
+    pending_evals = [s for s in schedule.eval_steps if s > step]
+    next_checkpoint = (step // schedule.checkpoint_every + 1) * schedule.checkpoint_every
+    started = time.perf_counter()
+    learning_time = learning_before
+
+    def wall() -> float:
+        return wall_before + time.perf_counter() - started
+
+    def save_checkpoint() -> None:
+        checkpoint.save(
+            {
+                "run_config": run_config or {},
+                "agent": agent.state_dict(),
+                "buffer": buffer.state_dict(),
+                "evaluator": evaluator.state_dict(),
+                "env_rng": collector.rng_state_at_episode_start,
+                "step": step,
+                "episode": episode,
+                "wall_time_s": wall(),
+                "learning_time_s": learning_time,
+                "recent": [list(r) for r in recent],
+                "obs_dim": obs_dim,
+                "act_dim": act_space.shape[0],
+            },
+            out / "checkpoint.pt",
+        )
+
+    def run_evaluation() -> dict:
+        summary = evaluator(lambda o: agent.act(o, explore=False), step)
+        row = {"step": step, **{k: summary.get(k) for k in evaluator.fields}, "wall_time_s": round(wall(), 1)}
+        eval_csv.append(row)
+        for name in evaluator.fields:
+            if isinstance(summary.get(name), (int, float)):
+                writer.add_scalar(f"eval/{name}", summary[name], step)
+        if on_evaluation is not None:
+            on_evaluation(step, summary)
+        return summary
+
+    cfg = agent_cfg
+    bar = tqdm(total=schedule.total_steps, initial=step, disable=not progress, unit="step", dynamic_ncols=True)
+    last_eval = None
+    while step < schedule.total_steps:
+        learning = step >= cfg.learning_starts
+        step_started = time.perf_counter()
+        finished = collector.collect(random_actions=not learning)
+        step += collector.num_envs
+        losses = None
+        if step >= cfg.learning_starts:
+            for _ in range(cfg.updates_per_step):
+                losses = agent.update(buffer.sample(cfg.batch_size))
+        if learning:
+            learning_time += time.perf_counter() - step_started
+        if losses is not None and step % 1000 == 0:
+            for name, value in losses.items():
+                writer.add_scalar(f"train/{name}", value, step)
+
+        for length, ep_return, info in finished:
+            episode += 1
+            success = info.get("is_success")
+            if success is not None:
+                recent.append((ep_return, bool(success)))
+            episodes_csv.append(
+                {
+                    "episode": episode, "step": step, "length": length, "return": round(ep_return, 4),
+                    "reward_per_step": round(ep_return / length, 5),
+                    "success": "" if success is None else int(bool(success)),
+                    "final_distance": round(float(info["distance"]), 5) if "distance" in info else "",
+                }
+            )
+            writer.add_scalar("train/episode_return", ep_return, step)
+            writer.add_scalar("train/episode_length", length, step)
+            if recent:
+                bar.set_postfix(
+                    success=f"{np.mean([s for _, s in recent]):.0%}",
+                    ret=f"{np.mean([r for r, _ in recent]):.1f}",
+                    eval="-" if last_eval is None else f"{last_eval.get('success_rate', float('nan')):.0%}",
+                    refresh=False,
+                )
+
+        if pending_evals and step >= pending_evals[0]:
+            last_eval = run_evaluation()
+            pending_evals = [s for s in pending_evals if s > step]
+        # Only between episodes, and after this step's evaluation, so that a resume
+        # repeats exactly what an uninterrupted run would have done next.
+        if collector.between_episodes and step >= next_checkpoint:
+            save_checkpoint()
+            next_checkpoint = (step // schedule.checkpoint_every + 1) * schedule.checkpoint_every
+        bar.update(collector.num_envs)
+    bar.close()
+    save_checkpoint()
+    writer.close()
+    env.close()
+    evaluator.close()
+    return RunResult(step, episode, eval_csv.rows, wall(), learning_time)

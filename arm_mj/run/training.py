@@ -1,0 +1,93 @@
+"""Training DDPG on an arm: the one loop (arm_mj.run.loop) with the arm's env
+and its held-out evaluation, then summary.json and the plots.
+`python -m arm_mj.train` is its CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from pathlib import Path
+
+from agents import DDPGConfig
+from arm_mj.env.gym_env import make_env
+from arm_mj.env.models import load_arm
+from arm_mj.run import checkpoint, plots
+from arm_mj.run.config import TrainConfig
+from arm_mj.run.heldout import EVAL_SEED, HeldOutEvaluator
+from arm_mj.run.policy import run_config
+from arm_mj.run.loop import RunMismatchError, RunResult, Schedule, train_agent
+
+RESUMABLE_FIELDS = ("total_steps", "device", "eval_every", "checkpoint_every", "video")
+"""TrainConfig fields a resumed run may change; the others define the run"""
+
+
+class VideoEvaluator(HeldOutEvaluator):
+    """The held-out evaluation, and a short clip of the greedy policy into videos/ after each one."""
+
+    def __init__(self, env, episodes: int, video_dir: Path):
+        super().__init__(env, episodes)
+        self.video_dir = video_dir
+
+    def __call__(self, policy, step: int) -> dict:
+        from arm_mj.render.recording import write_policy_video
+
+        summary = super().__call__(policy, step)
+        write_policy_video(self.env, policy, self.video_dir / f"eval_{step:08d}.mp4", seed=EVAL_SEED)
+        return summary
+
+
+def resume_config(run_dir: str | Path, changes: dict) -> tuple[TrainConfig, DDPGConfig]:
+    """The configs of the run in `run_dir`, with `changes` (TrainConfig fields) applied
+    where a resumed run may change them; any other change is a RunMismatchError."""
+    state = checkpoint.load(run_dir)
+    saved = TrainConfig(**run_config(state))
+    refused = sorted(k for k, v in changes.items() if k not in RESUMABLE_FIELDS and getattr(saved, k) != v)
+    if refused:
+        raise RunMismatchError(
+            f"--resume continues the run in {run_dir} as it was defined; it cannot change "
+            f"{', '.join(refused)}: start a new run with a fresh --out instead")
+    allowed = {k: v for k, v in changes.items() if k in RESUMABLE_FIELDS}
+    return dataclasses.replace(saved, **allowed), DDPGConfig.from_dict(state["agent"]["config"])
+
+
+def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progress: bool = True) -> dict:
+    """Train, evaluate and checkpoint into cfg.out; returns the summary also written to summary.json."""
+    cfg = cfg.resolved()
+    run_dir = Path(cfg.out)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    checkpoint.write_json(run_dir / "config.json", {"train": dataclasses.asdict(cfg), "agent": agent_cfg.to_dict()})
+    env_factory = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
+    eval_env = env_factory()
+    evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos") if cfg.video
+                 else HeldOutEvaluator(eval_env, cfg.eval_episodes))
+    result = train_agent(
+        env_factory, agent_cfg, evaluator, run_dir,
+        Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
+        seed=cfg.seed, device=cfg.device, resume=resume, run_config=dataclasses.asdict(cfg),
+        buffer_capacity=min(agent_cfg.buffer_size, cfg.total_steps), progress=progress,
+    )
+    summary = summarize_run(cfg, agent_cfg, result)
+    summary["plots"] = [str(p) for p in plots.plot_run(run_dir)]
+    checkpoint.write_json(run_dir / "summary.json", summary)
+    return summary
+
+
+def summarize_run(cfg: TrainConfig, agent_cfg: DDPGConfig, result: RunResult) -> dict:
+    rates = [(int(r["step"]), float(r["success_rate"])) for r in result.eval_rows]
+    first_80 = next((s for s, rate in rates if rate >= 0.8), None)
+    final = result.eval_rows[-1] if result.eval_rows else {}
+    wall = result.wall_time_s
+    return {
+        "model": load_arm(cfg.model, cfg.mode).name,
+        "mode": cfg.mode,
+        "goal_mode": cfg.goal_mode,
+        "seed": cfg.seed,
+        "total_steps": result.steps,
+        "wall_time_s": round(wall, 1),
+        "steps_per_s": round(result.steps / wall, 1) if wall > 0 else None,
+        "final_eval": {k: (float(v) if v not in ("", None) else None) for k, v in final.items()},
+        "best_success_rate": max((rate for _, rate in rates), default=None),
+        "steps_to_80pct_success": first_80,
+        "checkpoint": str(Path(cfg.out) / "checkpoint.pt"),
+        "config": {"train": dataclasses.asdict(cfg), "agent": agent_cfg.to_dict()},
+    }
