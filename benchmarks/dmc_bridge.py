@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import statistics
 import time
 from pathlib import Path
@@ -28,6 +27,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+
+from agents.rng import get_rng_state, set_rng_state
+from arm_mj.run.checkpoint import write_json
+from arm_mj.run.loop import RunMismatchError, Schedule, config_changes, train_agent
 
 PUBLISHED_500K = {"easy": (964, 12), "hard": (974, 16)}
 
@@ -47,25 +50,19 @@ class DmControlEnv(gym.Env):
         size = sum(int(np.prod(s.shape)) for s in self._env.observation_spec().values())
         self.observation_space = spaces.Box(-np.inf, np.inf, (size,), np.float64)
 
+    @property
+    def np_random(self) -> np.random.RandomState:
+        """The suite task's generator, the only randomness of an episode: the training
+        loop saves and restores it, as it does a Gymnasium env's, for exact resume."""
+        return self._env.task.random
+
     @staticmethod
     def _flat(observation) -> np.ndarray:
         return np.concatenate([np.asarray(v, dtype=np.float64).ravel() for v in observation.values()])
 
-    def random_state(self) -> dict:
-        """The suite task's generator, the only randomness of an episode, as plain python."""
-        from agents.rng import get_rng_state
-
-        return get_rng_state(self._env.task.random)
-
-    def set_random_state(self, state: dict) -> None:
-        from agents.rng import set_rng_state
-
-        set_rng_state(self._env.task.random, state)
-
     def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        # Kept so a checkpoint taken after this reset can replay it on resume.
-        self.random_state_before_reset = self.random_state()
+        if seed is not None:
+            raise ValueError("DmControlEnv is seeded at construction (the suite task's random=); reset(seed=None)")
         return self._flat(self._env.reset().observation), {}
 
     def step(self, action):
@@ -75,14 +72,37 @@ class DmControlEnv(gym.Env):
         return self._flat(timestep.observation), float(timestep.reward), terminated, truncated, {}
 
 
-def _episode_return(env, agent) -> float:
-    obs, _ = env.reset()
-    total = 0.0
-    while True:
-        obs, reward, terminated, truncated, _ = env.step(agent.act(obs, explore=False))
-        total += reward
-        if terminated or truncated:
-            return total
+class ReturnEvaluator:
+    """The bridge's score: the mean return of greedy episodes on an env of its own.
+
+    Its env's generator moves on from one evaluation to the next, so its state
+    travels in the checkpoint."""
+
+    fields = ("return",)
+
+    def __init__(self, env: DmControlEnv, episodes: int):
+        self.env, self.episodes = env, episodes
+
+    def __call__(self, policy, step: int) -> dict:
+        returns = []
+        for _ in range(self.episodes):
+            obs, _ = self.env.reset()
+            total, done = 0.0, False
+            while not done:
+                obs, reward, terminated, truncated, _ = self.env.step(policy(obs))
+                total += reward
+                done = terminated or truncated
+            returns.append(total)
+        return {"return": statistics.mean(returns)}
+
+    def state_dict(self) -> dict:
+        return {"env_rng": get_rng_state(self.env.np_random)}
+
+    def load_state_dict(self, state: dict) -> None:
+        set_rng_state(self.env.np_random, state["env_rng"])
+
+    def close(self) -> None:
+        pass
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,83 +122,48 @@ class BridgeRun:
         return f"reacher-{self.task}-s{self.seed}"
 
 
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
-
-
-class OtherLearnerError(ValueError):
-    """A run directory holds a run trained with another DDPGConfig."""
-
-
-def _check_same_learner(out: Path, saved: dict | None, cfg) -> None:
-    """Refuse to resume or read back a run trained with another DDPGConfig (a returns.json written before
-    it held the config passes)."""
-    if saved is None:
-        return
-    wanted = json.loads(json.dumps(cfg.to_dict()))  # as stored: tuples read back as lists
-    saved = json.loads(json.dumps(saved))
-    changed = sorted(k for k in wanted.keys() | saved.keys() if wanted.get(k) != saved.get(k))
-    if changed:
-        raise OtherLearnerError(f"{out} holds a run trained with another agent config (differs in "
-                                f"{', '.join(changed)}); resuming it would mix two learners: give this run its own --out")
-
-
 def run(spec: BridgeRun, directory: str | Path) -> dict:
     """Train one (task, seed) run to its last checkpoint, resuming if it was cut short."""
-    from agents import DDPG, DDPGConfig, ReplayBuffer
-    from agents.loop import OffPolicyLoop
-    from arm_mj import checkpoint
+    from agents import DDPGConfig
 
     out = Path(directory) / spec.name
-    out.mkdir(parents=True, exist_ok=True)
     results_path = out / "returns.json"
-    budget = max(spec.checkpoints)
     cfg = DDPGConfig(**dict(spec.agent))
+    returns: dict[str, float] = {}
     if results_path.exists():
         done = json.loads(results_path.read_text())
-        _check_same_learner(out, done.get("agent"), cfg)
+        changed = config_changes(done.get("agent"), cfg.to_dict())
+        if changed:
+            raise RunMismatchError(f"{out} holds a run trained with another agent config (differs in "
+                                   f"{', '.join(changed)}); resuming it would mix two learners: give this run its own --out")
         if all(str(c) in done["returns"] for c in spec.checkpoints):
             return done
+        returns = {k: v for k, v in done["returns"].items()}
 
-    env, eval_env = DmControlEnv("reacher", spec.task, spec.seed), DmControlEnv("reacher", spec.task, 10_000 + spec.seed)
-    agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, cfg, seed=spec.seed)
-    buffer = ReplayBuffer(cfg.buffer_size, env.observation_space.shape[0], env.action_space.shape[0], seed=spec.seed + 1)
-    loop = OffPolicyLoop(env, agent, buffer)
-    returns, wall_before = {}, 0.0
-    if (out / "checkpoint.pt").exists():
-        state = checkpoint.load(out)
-        _check_same_learner(out, state["agent"]["config"], cfg)  # DDPG.state_dict() carries its config
-        agent.load_state_dict(state["agent"])
-        buffer.load_state_dict(state["buffer"])
-        env.set_random_state(state["env_random"])
-        eval_env.set_random_state(state["eval_env_random"])
-        loop.restart_episode()
-        loop.steps, wall_before, returns = state["step"], state["wall_time_s"], dict(state["returns"])
-        print(f"  {spec.name}: resuming at step {loop.steps:,}", flush=True)
-    started = time.perf_counter()
-    wall = lambda: wall_before + time.perf_counter() - started  # noqa: E731
-
-    def results() -> dict:
-        return {"task": spec.task, "seed": spec.seed, "returns": returns, "wall_time_s": round(wall(), 1),
+    def results(wall: float) -> dict:
+        return {"task": spec.task, "seed": spec.seed, "returns": returns, "wall_time_s": round(wall, 1),
                 "eval_episodes": spec.eval_episodes, "agent": cfg.to_dict()}
 
-    next_save = (loop.steps // spec.save_every + 1) * spec.save_every
-    while loop.steps < budget:
-        result = loop.step()
-        if loop.steps in spec.checkpoints:
-            returns[str(loop.steps)] = statistics.mean(_episode_return(eval_env, agent) for _ in range(spec.eval_episodes))
-            _write_json(results_path, results())
-            print(f"  {spec.name} step {loop.steps:,}: return {returns[str(loop.steps)]:.0f} "
-                  f"({wall() / 60:.1f} min)", flush=True)
-        # At episode ends only: the next episode is then replayed from the saved generator.
-        if result.episode_over and (loop.steps >= next_save or loop.steps == budget):
-            checkpoint.save({"agent": agent.state_dict(), "buffer": buffer.state_dict(),
-                             "env_random": env.random_state_before_reset, "eval_env_random": eval_env.random_state(),
-                             "step": loop.steps, "wall_time_s": wall(), "returns": returns}, out / "checkpoint.pt")
-            next_save = (loop.steps // spec.save_every + 1) * spec.save_every
-    return results()
+    started = time.perf_counter()
+
+    def record(step: int, summary: dict, train_time_s: float) -> None:
+        returns[str(step)] = summary["return"]
+        write_json(results_path, results(time.perf_counter() - started))
+        print(f"  {spec.name} step {step:,}: return {summary['return']:.0f}", flush=True)
+
+    resume = (out / "checkpoint.pt").exists()
+    if resume:
+        print(f"  {spec.name}: resuming", flush=True)
+    result = train_agent(
+        lambda: DmControlEnv("reacher", spec.task, spec.seed), cfg,
+        ReturnEvaluator(DmControlEnv("reacher", spec.task, 10_000 + spec.seed), spec.eval_episodes), out,
+        Schedule(max(spec.checkpoints), tuple(sorted(spec.checkpoints)), spec.save_every),
+        seed=spec.seed, seed_env_reset=False, device="cpu", resume=resume, run_config=dataclasses.asdict(spec),
+        progress=False, on_evaluation=record,
+    )
+    final = results(result.wall_time_s)
+    write_json(results_path, final)
+    return final
 
 
 def _run_worker(args) -> dict:
@@ -248,7 +233,7 @@ def main(argv=None) -> None:
     started = time.perf_counter()
     try:
         run_cells(specs, out, args.jobs, worker=_run_worker)
-    except OtherLearnerError as err:  # the message says what to do; other errors keep their traceback
+    except RunMismatchError as err:  # the message says what to do; other errors keep their traceback
         raise SystemExit(f"error: {err}") from None
     text = table(out, args.tasks, sorted(args.checkpoints))
     (out / "table.md").write_text(text + "\n")

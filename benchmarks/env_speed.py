@@ -43,8 +43,8 @@ def _cases():
     from dm_control import suite
 
     import arm_mj  # noqa: F401
-    from arm_mj import environment
-    from arm_mj.registration import env_id
+    from arm_mj.env import dm_environment as environment
+    from arm_mj.env.registration import env_id
 
     cases = [("dm_control reacher-easy", "0.02 s, 1 physics step", "dm_env", lambda: suite.load("reacher", "easy"), 2)]
     try:

@@ -45,7 +45,7 @@ takes SEED_FAITHFUL and sets one group to the plain command's kinematic-mode val
 def _with_fix(agent: tuple, fields: tuple) -> tuple:
     import dataclasses
 
-    from arm_mj.training import default_agent_config
+    from arm_mj.run.config import default_agent_config
 
     ours = dataclasses.asdict(default_agent_config("kinematic"))
     merged = dict(agent)

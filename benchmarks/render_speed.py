@@ -1,4 +1,4 @@
-"""Off-screen render speed: frames per second of arm_mj.render.FrameRenderer.
+"""Off-screen render speed: frames per second of arm_mj.env.frames.FrameRenderer.
 
     python -m benchmarks.render_speed [--frames 300] [--width 320 --height 240]
 
@@ -24,11 +24,11 @@ def main(argv=None) -> None:
     parser.add_argument("--model", default="three_link")
     args = parser.parse_args(argv)
 
-    from arm_mj.render import choose_gl_backend
+    from arm_mj.render.gl import choose_gl_backend
 
     backend = choose_gl_backend()
-    from arm_mj.gym_env import make_env
-    from arm_mj.render import FrameRenderer
+    from arm_mj.env.gym_env import make_env
+    from arm_mj.env.frames import FrameRenderer
 
     env = make_env(args.model, "torque")
     env.reset(seed=0)

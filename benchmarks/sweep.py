@@ -41,7 +41,7 @@ class Cell:
 
     def agent_config(self):
         from agents import DDPGConfig
-        from arm_mj.training import default_agent_config
+        from arm_mj.run.config import default_agent_config
 
         overrides = dict(self.agent)
         return default_agent_config(self.mode, **overrides) if self.mode_defaults else DDPGConfig(**overrides)
@@ -59,16 +59,16 @@ def _run_cell(args) -> dict:
 
     # One core per cell: cells run side by side, up to the core count.
     torch.set_num_threads(1)
-    from arm_mj.training import TrainConfig, train
+    from arm_mj.run.config import TrainConfig
+    from arm_mj.run.training import train
 
     done = finished_summary(cell, directory)
     if done is not None:
         return done
     out = Path(directory) / cell.name
-    resume = str(out) if (out / "checkpoint.pt").exists() else None
     cfg = TrainConfig(model=cell.model, mode=cell.mode, goal_mode=cell.goal_mode, seed=cell.seed,
                       total_steps=cell.total_steps, out=str(out), eval_episodes=cell.eval_episodes)
-    return train(cfg, cell.agent_config(), resume=resume, progress=False)
+    return train(cfg, cell.agent_config(), resume=(out / "checkpoint.pt").exists(), progress=False)
 
 
 def run_cells(cells: list, directory: str | Path, jobs: int | None = None, worker=None) -> list[dict]:
@@ -163,12 +163,12 @@ def write_csv(table: list[dict], path: Path) -> None:
 
 def plot_curves(cells: list[Cell], directory: Path) -> list[Path]:
     """One PNG per row: held-out success against steps, a line per seed."""
-    import csv
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from arm_mj.run.plots import read_eval_curve, success_panel
 
     by_row: dict[str, list[Cell]] = {}
     for cell in cells:
@@ -177,18 +177,10 @@ def plot_curves(cells: list[Cell], directory: Path) -> list[Path]:
     for row, members in by_row.items():
         fig, ax = plt.subplots(figsize=(6, 3.2))
         for cell in members:
-            path = directory / cell.name / "eval.csv"
-            if not path.exists():
-                continue
-            with path.open() as f:
-                rows = list(csv.DictReader(f))
-            ax.plot([int(r["step"]) for r in rows], [100 * float(r["success_rate"]) for r in rows],
-                    marker="o", ms=3, label=f"seed {cell.seed}")
-        ax.set_ylim(-2, 102)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("held-out success (%)")
-        ax.set_title(row)
-        ax.grid(alpha=0.3)
+            curve = read_eval_curve(directory / cell.name / "eval.csv")
+            if curve is not None:
+                ax.plot(*curve, marker="o", ms=3, label=f"seed {cell.seed}")
+        success_panel(ax, row)
         if ax.lines:  # cells without an eval.csv draw nothing
             ax.legend(loc="lower right")
         fig.tight_layout()

@@ -35,23 +35,36 @@ def _make_env():
     return gym.make(ENV_ID)
 
 
-def _ours_throughput(steps: int, warmup: int) -> float:
-    from agents import DDPG, DDPGConfig, ReplayBuffer
-    from agents.loop import OffPolicyLoop
+class _NoEvaluation:
+    """An evaluator for a run that is only timed."""
 
-    env = _make_env()
+    fields = ()
+
+    def __call__(self, policy, step):
+        return {}
+
+    def state_dict(self):
+        return {}
+
+    def load_state_dict(self, state):
+        pass
+
+    def close(self):
+        pass
+
+
+def _ours_throughput(steps: int, warmup: int) -> float:
+    import tempfile
+
+    from agents import DDPGConfig
+    from arm_mj.run.loop import Schedule, train_agent
+
     cfg = DDPGConfig(learning_starts=warmup, batch_size=256)
-    agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, cfg, device="cpu")
-    buffer = ReplayBuffer(warmup + steps, env.observation_space.shape[0], env.action_space.shape[0], seed=0)
-    loop = OffPolicyLoop(env, agent, buffer, seed=0)
-    for _ in range(warmup):  # random actions, no updates: not timed
-        loop.step()
-    start = time.perf_counter()
-    for _ in range(steps):
-        loop.step()
-    rate = steps / (time.perf_counter() - start)
-    env.close()
-    return rate
+    with tempfile.TemporaryDirectory() as out:
+        # The random warm-up steps make no updates and are not in the learning time.
+        result = train_agent(_make_env, cfg, _NoEvaluation(), out, Schedule(warmup + steps, (), 10**9), seed=0,
+                             device="cpu", buffer_capacity=warmup + steps, progress=False)
+    return steps / result.learning_time_s
 
 
 def _sb3_ddpg_throughput(steps: int, warmup: int) -> float:
@@ -92,7 +105,7 @@ def throughput(args) -> None:
 
 
 def _evaluate_sb3(model, env) -> float:
-    from arm_mj.evaluation import evaluate
+    from arm_mj.run.heldout import evaluate
 
     summary, _ = evaluate(env, lambda obs: model.predict(obs, deterministic=True)[0], episodes=100)
     return summary["success_rate"]
@@ -122,26 +135,23 @@ def _time_to_success_sb3(budget: int, every: int, threshold: float) -> list[tupl
 
 
 def _time_to_success_ours(budget: int, every: int, threshold: float) -> list[tuple[int, float, float]]:
-    from agents import DDPG, DDPGConfig, ReplayBuffer
-    from agents.loop import OffPolicyLoop
-    from arm_mj.evaluation import evaluate
+    import tempfile
 
-    env, eval_env = _make_env(), _make_env()
-    agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high, DDPGConfig(),
-                 device="cpu")
-    buffer = ReplayBuffer(budget, env.observation_space.shape[0], env.action_space.shape[0], seed=1)
-    loop = OffPolicyLoop(env, agent, buffer, seed=0)
-    curve, trained = [], 0.0
-    while loop.steps < budget:
-        start = time.perf_counter()
-        for _ in range(every):
-            loop.step()
-        trained += time.perf_counter() - start
-        summary, _ = evaluate(eval_env, lambda o: agent.act(o, explore=False), episodes=100)
-        curve.append((loop.steps, trained, summary["success_rate"]))
-        print(f"  ours step {loop.steps}: success {summary['success_rate']:.0%} after {trained / 60:.1f} min", flush=True)
-        if summary["success_rate"] >= threshold:
-            break
+    from agents import DDPGConfig
+    from arm_mj.run.heldout import HeldOutEvaluator
+    from arm_mj.run.loop import Schedule, train_agent
+
+    curve = []
+
+    def record(step, summary, train_time_s):
+        curve.append((step, train_time_s, summary["success_rate"]))
+        print(f"  ours step {step}: success {summary['success_rate']:.0%} after {train_time_s / 60:.1f} min", flush=True)
+        return summary["success_rate"] >= threshold
+
+    with tempfile.TemporaryDirectory() as out:
+        train_agent(_make_env, DDPGConfig(), HeldOutEvaluator(_make_env(), 100), out,
+                    Schedule.every(budget, every, 10**9), seed=0, device="cpu", buffer_capacity=budget,
+                    progress=False, on_evaluation=record)
     return curve
 
 

@@ -18,12 +18,12 @@ import argparse
 
 import numpy as np
 
-from arm_mj.evaluation import EVAL_SEED
+from arm_mj.run.heldout import EVAL_SEED
 
 
 def analyse(env, policy, episodes: int) -> dict:
     """Success on the reachable goals, and the excess distance on the unreachable ones."""
-    from arm_mj.evaluation import run_episode
+    from arm_mj.env.rollout import run_episode
 
     task = env.unwrapped.task
     reach, hole = task.reach, task.r_min
@@ -92,8 +92,8 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if not args.checkpoint and not args.pointing:
         parser.error("give --checkpoint RUN_DIR ... and/or --pointing")
-    from arm_mj.evaluate import load_policy
-    from arm_mj.gym_env import make_env
+    from arm_mj.run.policy import load_policy
+    from arm_mj.env.gym_env import make_env
 
     print("| checkpoint | unreachable goal points (beyond R / in the hole) | success on reachable | "
           "success on unreachable (square partly in reach) | excess distance on unreachable, median / 90th pct (cm) |")

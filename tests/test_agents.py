@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from agents import (DDPG, DDPGConfig, GaussianNoise, OrnsteinUhlenbeckNoise,
+from agents import (DDPG, DDPGConfig, ReplayBatch, GaussianNoise, OrnsteinUhlenbeckNoise,
                     ReplayBuffer, make_noise)
 
 OBS_DIM, ACT_DIM = 3, 2
@@ -22,14 +22,14 @@ def make_agent(seed=0, **overrides):
 
 def random_batch(n=16, seed=123):
     rng = np.random.default_rng(seed)
-    return {
-        "obs": rng.standard_normal((n, OBS_DIM)).astype(np.float32),
-        "actions": rng.uniform(LOW, HIGH, (n, ACT_DIM)).astype(np.float32),
-        "rewards": rng.standard_normal(n).astype(np.float32),
-        "next_obs": rng.standard_normal((n, OBS_DIM)).astype(np.float32),
-        "terminated": rng.random(n) < 0.2,
-        "truncated": rng.random(n) < 0.2,
-    }
+    return ReplayBatch(
+        obs=rng.standard_normal((n, OBS_DIM)).astype(np.float32),
+        actions=rng.uniform(LOW, HIGH, (n, ACT_DIM)).astype(np.float32),
+        rewards=rng.standard_normal(n).astype(np.float32),
+        next_obs=rng.standard_normal((n, OBS_DIM)).astype(np.float32),
+        terminated=rng.random(n) < 0.2,
+        truncated=rng.random(n) < 0.2,
+    )
 
 
 def roundtrip(state):
@@ -90,10 +90,10 @@ def test_soft_update_formula():
     agent.update(random_batch())  # make online and target differ
     online = [p.detach().clone() for p in (*agent.actor.parameters(), *agent.critic.parameters())]
     old = [p.detach().clone() for p in (*agent.actor_target.parameters(),
-                                         *agent.critic_target_net.parameters())]
+                                         *agent.critic_target.parameters())]
     assert any(not torch.equal(o, t) for o, t in zip(online, old))
     agent.soft_update(0.1)
-    new = list(agent.actor_target.parameters()) + list(agent.critic_target_net.parameters())
+    new = list(agent.actor_target.parameters()) + list(agent.critic_target.parameters())
     for o, t_old, t_new in zip(online, old, new):
         assert torch.allclose(t_new, 0.9 * t_old + 0.1 * o, rtol=0, atol=1e-7)
     # online networks must not move
@@ -103,32 +103,32 @@ def test_soft_update_formula():
 
 def test_update_moves_targets_by_tau():
     agent = make_agent(tau=0.0)
-    before = copy.deepcopy(agent.critic_target_net.state_dict())
+    before = copy.deepcopy(agent.critic_target.state_dict())
     agent.update(random_batch())
-    for k, v in agent.critic_target_net.state_dict().items():
+    for k, v in agent.critic_target.state_dict().items():
         assert torch.equal(v, before[k])
     agent = make_agent(tau=1.0)  # full copy: targets must equal the updated online nets
     agent.update(random_batch())
-    for online, target in ((agent.actor, agent.actor_target), (agent.critic, agent.critic_target_net)):
+    for online, target in ((agent.actor, agent.actor_target), (agent.critic, agent.critic_target)):
         for p, q in zip(online.parameters(), target.parameters()):
             assert torch.equal(p, q)
 
 
-def test_critic_target_terminated_vs_truncated():
+def test_td_target_terminated_vs_truncated():
     agent = make_agent(gamma=0.9)
     batch = random_batch(4)
-    batch["rewards"] = np.array([1.0, -2.0, 0.5, 3.0], np.float32)
-    batch["terminated"] = np.array([1, 0, 0, 1], bool)
-    batch["truncated"] = np.array([0, 1, 0, 1], bool)
+    batch = batch._replace(rewards=np.array([1.0, -2.0, 0.5, 3.0], np.float32))
+    batch = batch._replace(terminated=np.array([1, 0, 0, 1], bool))
+    batch = batch._replace(truncated=np.array([0, 1, 0, 1], bool))
     # make Q' clearly nonzero so bootstrapping is visible
     with torch.no_grad():
-        agent.critic_target_net.net[-1].bias.fill_(5.0)
-    y = agent.critic_target(batch)
+        agent.critic_target.net[-1].bias.fill_(5.0)
+    y = agent.td_target(batch)
     with torch.no_grad():
-        s2 = torch.from_numpy(batch["next_obs"])
-        q_next = agent.critic_target_net(s2, agent.actor_target(s2)).view(-1)
+        s2 = torch.from_numpy(batch.next_obs)
+        q_next = agent.critic_target(s2, agent.actor_target(s2)).view(-1)
     assert q_next.abs().min() > 1.0
-    r = torch.from_numpy(batch["rewards"])
+    r = torch.from_numpy(batch.rewards)
     assert y[0] == r[0] and y[3] == r[3]  # terminated (also when truncated): exactly r
     assert torch.allclose(y[1], r[1] + 0.9 * q_next[1])  # truncated only: bootstraps
     assert torch.allclose(y[2], r[2] + 0.9 * q_next[2])
@@ -138,10 +138,10 @@ def test_update_returns_losses_and_actor_loss_is_minus_q():
     agent = make_agent(obs_norm=False)  # the raw formula; normalisation is tested on its own
     batch = random_batch()
     with torch.no_grad():
-        s = torch.from_numpy(batch["obs"])
+        s = torch.from_numpy(batch.obs)
         expected_actor = -agent.critic(s, agent.actor(s)).mean().item()
-        q = agent.critic(s, torch.from_numpy(batch["actions"])).view(-1)
-        expected_critic = ((q - agent.critic_target(batch)) ** 2).mean().item()
+        q = agent.critic(s, torch.from_numpy(batch.actions)).view(-1)
+        expected_critic = ((q - agent.td_target(batch)) ** 2).mean().item()
     info = agent.update(batch)
     assert set(info) == {"critic_loss", "actor_loss", "q_mean"}
     assert info["critic_loss"] == pytest.approx(expected_critic, rel=1e-5)
@@ -169,7 +169,7 @@ def _losses(seed, n=20):
     buf = ReplayBuffer(200, OBS_DIM, ACT_DIM, seed=7)
     data = random_batch(200, seed=99)
     for i in range(200):
-        buf.add(*(data[k][i] for k in ("obs", "actions", "rewards", "next_obs",
+        buf.add(*(getattr(data, k)[i] for k in ("obs", "actions", "rewards", "next_obs",
                                        "terminated", "truncated")))
     out = []
     for _ in range(n):
@@ -253,11 +253,11 @@ def test_buffer_wraparound_and_separate_flags():
     assert buf.terminated.dtype == bool and buf.truncated.dtype == bool
     assert buf.obs.dtype == np.float32 and buf.rewards.dtype == np.float32
     batch = buf.sample(64)
-    assert batch["obs"].shape == (64, OBS_DIM) and batch["actions"].shape == (64, ACT_DIM)
-    np.testing.assert_array_equal(batch["obs"][:, 0], batch["rewards"])  # rows stay aligned
-    np.testing.assert_array_equal(batch["next_obs"][:, 0], batch["rewards"] + 0.5)
-    np.testing.assert_array_equal(batch["terminated"], batch["rewards"] % 3 == 0)
-    np.testing.assert_array_equal(batch["truncated"], batch["rewards"] % 5 == 0)
+    assert batch.obs.shape == (64, OBS_DIM) and batch.actions.shape == (64, ACT_DIM)
+    np.testing.assert_array_equal(batch.obs[:, 0], batch.rewards)  # rows stay aligned
+    np.testing.assert_array_equal(batch.next_obs[:, 0], batch.rewards + 0.5)
+    np.testing.assert_array_equal(batch.terminated, batch.rewards % 3 == 0)
+    np.testing.assert_array_equal(batch.truncated, batch.rewards % 5 == 0)
 
 
 def test_buffer_sampling_seeded_and_independent_of_global_rng():
@@ -268,11 +268,11 @@ def test_buffer_sampling_seeded_and_independent_of_global_rng():
     sa = a.sample(8)
     np.random.seed(1)
     sb = b.sample(8)
-    for k in sa:
-        np.testing.assert_array_equal(sa[k], sb[k])
+    for x, y in zip(sa, sb):
+        np.testing.assert_array_equal(x, y)
     c = ReplayBuffer(50, OBS_DIM, ACT_DIM, seed=4)
     _fill(c, 30)
-    assert not np.array_equal(c.sample(8)["rewards"], a.sample(8)["rewards"])
+    assert not np.array_equal(c.sample(8).rewards, a.sample(8).rewards)
 
 
 def test_buffer_state_dict_roundtrip():
@@ -286,8 +286,8 @@ def test_buffer_state_dict_roundtrip():
     assert len(new) == 13 and new.pos == buf.pos
     for _ in range(3):
         s1, s2 = buf.sample(7), new.sample(7)
-        for k in s1:
-            np.testing.assert_array_equal(s1[k], s2[k])
+        for x, y in zip(s1, s2):
+            np.testing.assert_array_equal(x, y)
     _fill(buf, 10, start=13)  # wrap-around continues at the same position
     _fill(new, 10, start=13)
     np.testing.assert_array_equal(buf.rewards, new.rewards)
@@ -431,11 +431,11 @@ def test_observation_normaliser_tracks_mean_and_variance():
 def test_bootstrap_terminations_is_the_seeds_unmasked_target():
     agent = make_agent(bootstrap_terminations=True)
     batch = random_batch()
-    batch["terminated"][:] = True
+    batch.terminated[:] = True
     masked = make_agent()
-    assert not torch.allclose(agent.critic_target(batch), masked.critic_target(batch))
-    batch["terminated"][:] = False
-    torch.testing.assert_close(agent.critic_target(batch), masked.critic_target(batch))
+    assert not torch.allclose(agent.td_target(batch), masked.td_target(batch))
+    batch.terminated[:] = False
+    torch.testing.assert_close(agent.td_target(batch), masked.td_target(batch))
 
 
 def _flat_critic_agent(**overrides):
@@ -459,23 +459,23 @@ def _scaled_actions(agent, obs):
 def test_action_l2_is_added_to_the_actor_loss_and_pulls_actions_to_the_centre():
     batch = random_batch()
     agent = _flat_critic_agent(action_l2=0.5)
-    before = _scaled_actions(agent, batch["obs"])
+    before = _scaled_actions(agent, batch.obs)
     info = agent.update(batch)
     # Q is identically 0, so the actor loss is the penalty alone, on the pre-step actor.
     assert info["actor_loss"] == pytest.approx(0.5 * float(np.mean(before ** 2)), rel=1e-5)
     for _ in range(50):
         agent.update(batch)
-    after = _scaled_actions(agent, batch["obs"])
+    after = _scaled_actions(agent, batch.obs)
     assert np.mean(after ** 2) < 0.5 * np.mean(before ** 2)
 
 
 def test_action_l2_off_leaves_a_flat_critic_s_actor_unchanged():
     batch = random_batch()
     agent = _flat_critic_agent()
-    before = _scaled_actions(agent, batch["obs"])
+    before = _scaled_actions(agent, batch.obs)
     info = agent.update(batch)
     assert info["actor_loss"] == 0.0
-    np.testing.assert_array_equal(_scaled_actions(agent, batch["obs"]), before)
+    np.testing.assert_array_equal(_scaled_actions(agent, batch.obs), before)
 
 
 def test_random_eps_replaces_that_share_of_exploring_actions_with_uniform_ones():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from dm_env import test_utils
 
-from arm_mj import environment
+from arm_mj.env import dm_environment as environment
 
 ARM_MODES = list(itertools.product(("two_link", "three_link"), ("kinematic", "position", "torque")))
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from arm_mj.evaluation import EVAL_SEED, evaluate, run_episode, summarize
+from arm_mj.env.rollout import run_episode
+from arm_mj.run.heldout import EVAL_SEED, evaluate, summarize
 
 
 class ScriptedEnv:
@@ -45,7 +46,7 @@ def test_held_out_set_is_fixed_and_summarised():
 
 
 def test_a_policy_pressing_the_elbow_on_its_stop_is_counted_as_ending_at_the_limit():
-    from arm_mj.gym_env import make_env
+    from arm_mj.env.gym_env import make_env
 
     env = make_env("two_link", "kinematic")
     try:

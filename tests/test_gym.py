@@ -8,8 +8,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import arm_mj  # noqa: F401  (registers the ids)
-from arm_mj import environment
-from arm_mj.registration import env_id
+from arm_mj.env import dm_environment as environment
+from arm_mj.env.registration import env_id
 
 IDS = [env_id(m, mode) for m in ("two_link", "three_link") for mode in ("kinematic", "position", "torque")]
 
@@ -65,7 +65,6 @@ def test_gym_and_dm_env_give_the_same_episode(arm_mode):
     with denv.physics.reset_context():
         denv.physics.set_joint_angles(genv.unwrapped.physics.joint_angles())
         denv.physics.set_target(genv.unwrapped.physics.target())
-        denv.task.start_from_current(denv.physics)
     rng = np.random.default_rng(0)
     for _ in range(30):
         action = rng.uniform(-1, 1, denv.task.n)

@@ -4,10 +4,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from arm_mj import environment
-from arm_mj.kinematic import KinematicArm, forward_kinematics
-from arm_mj.models import load_arm
-from arm_mj.physics import ArmPhysics
+from arm_mj.env import dm_environment as environment
+from arm_mj.env.kinematic import KinematicArm, forward_kinematics
+from arm_mj.env.models import load_arm
+from arm_mj.env.physics import ArmPhysics
 
 
 @pytest.mark.parametrize("name", ["two_link", "three_link"])

@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from arm_mj.models import ModelError, assets_dir, bundled_models, load_arm, resolve_model_path
+from arm_mj.env.models import ModelError, assets_dir, bundled_models, load_arm, resolve_model_path
 
 ASSETS = assets_dir()
 

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 import arm_mj  # noqa: F401
-from arm_mj import render
-from arm_mj.evaluation import run_episode
-from arm_mj.gym_env import make_env
-from arm_mj.play import PlayLoop
-from arm_mj.render import FrameRenderer, RenderError, choose_gl_backend
+from arm_mj.render import gl
+from arm_mj.env.rollout import run_episode
+from arm_mj.env.gym_env import make_env
+from arm_mj.run.demo import PlayLoop
+from arm_mj.env.frames import FrameRenderer, RenderError
+from arm_mj.render.gl import choose_gl_backend
 
 
 def test_goal_square_turns_green_on_goal():
@@ -58,7 +59,7 @@ def test_gl_fallback_takes_osmesa_when_egl_fails(monkeypatch):
 
 def test_egl_really_works_here():
     # The probe runs a fresh interpreter, as an entry point would.
-    assert render._probe("egl") is None
+    assert gl.probe("egl") is None
 
 
 def test_renderer_start_failure_is_a_clear_error(monkeypatch):
@@ -109,7 +110,7 @@ def test_side_by_side_gif_of_kinematic_and_torque(tmp_path):
 
 def test_video_cli_says_how_to_fix_missing_opengl(tmp_path):
     env = dict(os.environ, MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa", LD_LIBRARY_PATH=str(tmp_path))
-    probe = subprocess.run([sys.executable, "-c", render._PROBE], env=env, capture_output=True)
+    probe = subprocess.run([sys.executable, "-c", gl._PROBE], env=env, capture_output=True)
     if probe.returncode == 0:
         pytest.skip("OSMesa works on this machine, so it cannot stand in for a broken back-end")
     result = subprocess.run([sys.executable, "-m", "arm_mj.video", "--policy", "zero", "--episodes", "1",

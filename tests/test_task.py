@@ -4,10 +4,10 @@
 import numpy as np
 import pytest
 
-from arm_mj import environment
-from arm_mj.kinematic import forward_kinematics
-from arm_mj.physics import DivergenceWarning
-from arm_mj.task import reachable_annulus
+from arm_mj.env import dm_environment as environment
+from arm_mj.env.kinematic import forward_kinematics
+from arm_mj.env.physics import DivergenceWarning
+from arm_mj.env.task import reachable_annulus
 
 
 def _env(model="two_link", mode="kinematic", **kwargs):
@@ -44,7 +44,7 @@ def test_velocities_are_selectable():
     assert _env(mode="kinematic", velocities=True).task.obs_size == 11
 
 
-def test_reward_is_the_seeds_formula_and_the_sum_of_its_terms(arm_mode):
+def test_reward_is_the_tutorial_formula_and_the_sum_of_its_terms(arm_mode):
     model, mode = arm_mode
     env = _env(model, mode)
     rng = np.random.default_rng(0)
@@ -52,12 +52,12 @@ def test_reward_is_the_seeds_formula_and_the_sum_of_its_terms(arm_mode):
         if i == 20:
             _goal_on_finger(env)
         step = env.step(rng.uniform(-1, 1, env.task.n) * (i < 20))
-        terms = env.task.reward_terms()
+        terms = env.task.reward_terms(env.physics)
         assert step.reward == sum(terms.values())
-        expected = -env.task.distance / (2 * env.physics.arm.reach) + (1.0 if env.task.on_goal else 0.0)
+        expected = -env.task.distance(env.physics) / (2 * env.physics.arm.reach) + (1.0 if env.task.on_goal(env.physics) else 0.0)
         assert step.reward == pytest.approx(expected, abs=1e-15)
         distance = np.linalg.norm(env.physics.target() - env.physics.finger())
-        assert env.task.distance == pytest.approx(distance, abs=1e-12)
+        assert env.task.distance(env.physics) == pytest.approx(distance, abs=1e-12)
 
 
 def test_reward_on_the_goal_point_is_exactly_one():
@@ -72,7 +72,7 @@ def test_on_goal_means_strictly_inside_the_square():
     for offset, inside in [((0.0199, 0.0), True), ((0.02, 0.0), False), ((0.0, -0.0201), False), ((0.015, 0.019), True)]:
         env.physics.set_target(finger + np.array(offset))
         env.step(np.zeros(2))
-        assert env.task.on_goal is inside, offset
+        assert env.task.on_goal(env.physics) is inside, offset
 
 
 def test_hold_rule_terminates_on_the_51st_consecutive_on_goal_step():
@@ -94,7 +94,7 @@ def test_leaving_the_goal_restarts_the_counter():
     assert env.task.hold == 29
     env.physics.set_target(goal + 0.05)  # the finger leaves at step 30 ...
     env.step(np.zeros(2))
-    assert env.task.hold == 0 and not env.task.on_goal
+    assert env.task.hold == 0 and not env.task.on_goal(env.physics)
     env.physics.set_target(goal)  # ... and the count starts again from 1
     for i in range(1, 52):
         step = env.step(np.zeros(2))
@@ -168,7 +168,7 @@ def test_moving_goal_travels_at_its_speed_and_never_terminates():
         step = env.step(np.zeros(2))
         assert not step.last()
         positions.append(env.physics.target().copy())
-        assert env.task.info(env.physics)["tracking_error"] == env.task.distance
+        assert env.task.info(env.physics)["tracking_error"] == env.task.distance(env.physics)
     speeds = np.linalg.norm(np.diff(positions, axis=0), axis=1) / 0.1
     np.testing.assert_allclose(speeds, 0.05, rtol=1e-3)  # chords of a circle: just under the arc speed
 
@@ -180,7 +180,7 @@ def test_tolerance_reward_is_one_on_the_goal_and_falls_off():
     env.physics.set_target(env.physics.finger() + np.array([0.1, 0.0]))
     reward = env.step(np.zeros(2)).reward
     assert 0.0 < reward < 1.0
-    assert reward == sum(env.task.reward_terms().values())
+    assert reward == sum(env.task.reward_terms(env.physics).values())
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])

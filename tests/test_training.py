@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from arm_mj import checkpoint
-from arm_mj.checkpoint import CheckpointError
+from arm_mj.run import checkpoint
+from arm_mj.run.checkpoint import CheckpointError
 
 TINY = [
     "--actor-hidden", "32", "32", "--critic-hidden", "32", "32", "--batch-size", "32",
@@ -143,7 +143,7 @@ def test_train_video_flag_writes_a_clip_at_each_evaluation(tmp_path):
 
 def test_the_kinematic_mode_default_actor_lr_and_user_overrides():
     from agents import DDPGConfig
-    from arm_mj.training import default_agent_config
+    from arm_mj.run.config import default_agent_config
 
     kinematic = default_agent_config("kinematic")
     assert (kinematic.actor_lr, kinematic.actor_lr_final, kinematic.actor_lr_decay_updates) == (1e-3, 1e-4, 60_000)
@@ -163,7 +163,7 @@ def test_train_cli_applies_the_mode_default_under_the_user_s_flag(tmp_path, extr
 
 
 def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
-    from arm_mj.training import default_agent_config
+    from arm_mj.run.config import default_agent_config
     from benchmarks.kinematic_vs_dynamic import cells_for
 
     cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=False, seed_row=True)
@@ -176,7 +176,7 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
 
 
 def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_the_floor():
-    from arm_mj.training import MIN_EVAL_EVERY, TrainConfig
+    from arm_mj.run.config import MIN_EVAL_EVERY, TrainConfig
 
     assert TrainConfig(model="two_link", mode="kinematic").resolved().eval_every == 8_000  # 80k default budget
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000).resolved().eval_every == MIN_EVAL_EVERY
@@ -186,7 +186,7 @@ def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_
 def test_the_ablation_rows_add_one_fix_each_and_all_fixes_together_are_our_defaults():
     import dataclasses
 
-    from arm_mj.training import default_agent_config
+    from arm_mj.run.config import default_agent_config
     from benchmarks.kinematic_vs_dynamic import FIXES, SEED_FAITHFUL, _with_fix, cells_for
 
     cells = cells_for(["two_link"], ["kinematic"], seeds=2, quick=False, seed_row=True, ablation=True)

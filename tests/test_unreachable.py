@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from arm_mj.gym_env import make_env
+from arm_mj.env.gym_env import make_env
 from benchmarks.unreachable import analyse, pointing_policy
 
 

@@ -67,6 +67,8 @@ class RunResult:
     """the whole run, evaluations included, summed over resumes"""
     learning_time_s: float
     """time in steps that updated the agent, evaluations excluded, summed over resumes"""
+    eval_time_s: float
+    """time in evaluations, summed over resumes"""
 
 
 class Collector:
@@ -136,8 +138,11 @@ class CsvLog:
             csv.DictWriter(f, self.fields).writerow(row)
 
 
-def _same(a: dict, b: dict) -> list[str]:
-    """Keys whose values differ once both are as JSON stores them (tuples read back as lists)."""
+def config_changes(a: dict | None, b: dict) -> list[str]:
+    """Keys whose values differ once both are as JSON stores them (tuples read back as lists);
+    none when `a` is None (a record written before configs were stored)."""
+    if a is None:
+        return []
     a, b = json.loads(json.dumps(a)), json.loads(json.dumps(b))
     return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
 
@@ -150,13 +155,13 @@ def train_agent(
     schedule: Schedule,
     *,
     seed: int,
-    env_seed: int | None = None,
+    seed_env_reset: bool = True,
     device: str | None = None,
     resume: bool = False,
     run_config: dict | None = None,
     buffer_capacity: int | None = None,
     progress: bool = True,
-    on_evaluation: Callable[[int, dict], None] | None = None,
+    on_evaluation: Callable[[int, dict, float], bool | None] | None = None,
 ) -> RunResult:
     """Train DDPG on `make_env()` under `schedule`, writing into `out`.
 
@@ -165,8 +170,11 @@ def train_agent(
     With `resume`, continues from out/checkpoint.pt exactly as an uninterrupted
     run would have gone on; the checkpoint's agent config must equal `agent_cfg`.
     `run_config` (JSON-able) is stored in the checkpoint for whoever loads it.
-    `env_seed` seeds the training env's first reset (default: `seed`; None keeps
-    the env's own seeding, as a dm_control task seeded at construction).
+    `on_evaluation(step, summary, train_time_s)` is called after each evaluation
+    (train_time_s: the run's time so far, evaluations excluded); a true return
+    ends the run there.
+    `seed_env_reset`: the training env's first reset is reset(seed=seed); False
+    keeps the env's own seeding (a dm_control task is seeded at construction).
     """
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
@@ -175,7 +183,7 @@ def train_agent(
     out.mkdir(parents=True, exist_ok=True)
     state = checkpoint.load(out) if resume else None
     if state is not None:
-        changed = _same(state["agent"]["config"], agent_cfg.to_dict())
+        changed = config_changes(state["agent"]["config"], agent_cfg.to_dict())
         if changed:
             raise RunMismatchError(
                 f"{out} holds a run trained with another agent config (differs in {', '.join(changed)}); "
@@ -191,7 +199,7 @@ def train_agent(
     capacity = buffer_capacity or agent_cfg.buffer_size
     buffer = ReplayBuffer(capacity, obs_dim, act_space.shape[0], seed=seed + 1)
 
-    step, episode, wall_before, learning_before = 0, 0, 0.0, 0.0
+    step, episode, wall_before, learning_before, eval_before = 0, 0, 0.0, 0.0, 0.0
     recent = collections.deque(maxlen=20)  # (return, success) of the last episodes, for the progress bar
     if state is not None:
         agent.load_state_dict(state["agent"])
@@ -199,12 +207,13 @@ def train_agent(
         evaluator.load_state_dict(state.get("evaluator", {}))
         step, episode, wall_before = state["step"], state["episode"], state["wall_time_s"]
         learning_before = state.get("learning_time_s", 0.0)
+        eval_before = state.get("eval_time_s", 0.0)
         recent.extend(tuple(r) for r in state["recent"])
     episodes_csv = CsvLog(out / "episodes.csv", EPISODE_FIELDS, step if state else None)
     eval_csv = CsvLog(out / "eval.csv", ("step", *evaluator.fields, "wall_time_s"), step if state else None)
     writer = SummaryWriter(str(out / "tb"), purge_step=step if state else None)
 
-    collector = Collector(env, agent, buffer, seed=seed if env_seed is None else env_seed)
+    collector = Collector(env, agent, buffer, seed=seed if seed_env_reset else None)
     if state is not None:
         # Checkpoints are taken at episode ends, so the run continues with a fresh
         # episode drawn from the environment's generator as it was then.
@@ -214,7 +223,7 @@ def train_agent(
     pending_evals = [s for s in schedule.eval_steps if s > step]
     next_checkpoint = (step // schedule.checkpoint_every + 1) * schedule.checkpoint_every
     started = time.perf_counter()
-    learning_time = learning_before
+    learning_time, eval_time = learning_before, eval_before
 
     def wall() -> float:
         return wall_before + time.perf_counter() - started
@@ -231,6 +240,7 @@ def train_agent(
                 "episode": episode,
                 "wall_time_s": wall(),
                 "learning_time_s": learning_time,
+                "eval_time_s": eval_time,
                 "recent": [list(r) for r in recent],
                 "obs_dim": obs_dim,
                 "act_dim": act_space.shape[0],
@@ -238,16 +248,18 @@ def train_agent(
             out / "checkpoint.pt",
         )
 
-    def run_evaluation() -> dict:
+    def run_evaluation() -> tuple[dict, bool]:
+        nonlocal eval_time
+        eval_started = time.perf_counter()
         summary = evaluator(lambda o: agent.act(o, explore=False), step)
+        eval_time += time.perf_counter() - eval_started
         row = {"step": step, **{k: summary.get(k) for k in evaluator.fields}, "wall_time_s": round(wall(), 1)}
         eval_csv.append(row)
         for name in evaluator.fields:
             if isinstance(summary.get(name), (int, float)):
                 writer.add_scalar(f"eval/{name}", summary[name], step)
-        if on_evaluation is not None:
-            on_evaluation(step, summary)
-        return summary
+        stop = bool(on_evaluation(step, summary, wall() - eval_time)) if on_evaluation is not None else False
+        return summary, stop
 
     cfg = agent_cfg
     bar = tqdm(total=schedule.total_steps, initial=step, disable=not progress, unit="step", dynamic_ncols=True)
@@ -290,8 +302,9 @@ def train_agent(
                     refresh=False,
                 )
 
+        stop = False
         if pending_evals and step >= pending_evals[0]:
-            last_eval = run_evaluation()
+            last_eval, stop = run_evaluation()
             pending_evals = [s for s in pending_evals if s > step]
         # Only between episodes, and after this step's evaluation, so that a resume
         # repeats exactly what an uninterrupted run would have done next.
@@ -299,9 +312,11 @@ def train_agent(
             save_checkpoint()
             next_checkpoint = (step // schedule.checkpoint_every + 1) * schedule.checkpoint_every
         bar.update(collector.num_envs)
+        if stop:
+            break
     bar.close()
     save_checkpoint()
     writer.close()
     env.close()
     evaluator.close()
-    return RunResult(step, episode, eval_csv.rows, wall(), learning_time)
+    return RunResult(step, episode, eval_csv.rows, wall(), learning_time, eval_time)
