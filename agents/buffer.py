@@ -71,12 +71,17 @@ class ReplayBuffer:
         return out
 
     def load_state_dict(self, state: dict) -> None:
-        if state["capacity"] != self.capacity:
-            raise ValueError(f"buffer capacity {self.capacity} != saved {state['capacity']}")
+        """Restore a saved buffer; a larger buffer takes a saved one that never wrapped
+        (a run extended beyond its first budget), which then goes on filling in order."""
         n = state["size"]
+        wrapped = state["pos"] != n % state["capacity"]
+        if state["capacity"] != self.capacity and (n > self.capacity or wrapped):
+            raise ValueError(f"buffer capacity {self.capacity} cannot take the saved buffer "
+                             f"(capacity {state['capacity']}, {n} transitions)")
         for name in _FIELDS:
             data = state[name]
             data = data.numpy() if isinstance(data, torch.Tensor) else np.asarray(data)
             getattr(self, name)[:n] = data
-        self.pos, self.size = state["pos"], n
+        self.pos = state["pos"] if state["capacity"] == self.capacity else n % self.capacity
+        self.size = n
         set_rng_state(self.rng, state["rng"])

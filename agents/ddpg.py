@@ -25,7 +25,6 @@ class DDPG:
         self.action_high = np.asarray(action_high, dtype=np.float32).reshape(-1)
         self.act_dim = self.action_low.size
         self.obs_dim = int(obs_dim)
-        self.seed = seed
 
         # Weights are drawn from a private seed inside fork_rng, so the same seed
         # gives the same networks without disturbing the caller's global torch RNG.

@@ -27,7 +27,7 @@
            armature (reflected rotor inertia) dominate the tiny link inertia, so a
            zero command stops a joint within ~0.02 s, well inside a control step. -->
       <joint type="hinge" axis="0 0 1" damping="0.2" armature="0.001"/>
-      <!-- No contacts: the seeds' arm passes through itself, and so does ours. -->
+      <!-- No contacts: the tutorial's arm passes through itself, and so does ours. -->
       <geom contype="0" conaffinity="0" density="1000"/>
       <default class="link">
         <geom type="capsule" size="0.01" material="link"/>
@@ -35,7 +35,7 @@
       <default class="joint_marker">
         <geom type="cylinder" size="0.014 0.012" material="joint"/>
       </default>
-      <!-- The shoulder turns without limit, as the seeds' does: a goal that circles
+      <!-- The shoulder turns without limit, as the tutorial's does: a goal that circles
            the base never runs the arm into a stop it must unwind from. -->
       <default class="shoulder">
         <joint limited="false"/>

@@ -1,4 +1,4 @@
-"""How much harder is reaching with real dynamics than with the seeds' kinematic
+"""How much harder is reaching with real dynamics than with the tutorial's kinematic
 arm, for the same learner? Trains our DDPG on every arm x mode x seed at the
 default budgets and tabulates the held-out results.
 
@@ -20,7 +20,7 @@ from pathlib import Path
 
 from benchmarks.sweep import Cell, aggregate, finished_summary, markdown, plot_curves, run_cells, write_csv
 
-SEED_FAITHFUL = (
+TUTORIAL_SETUP = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
     ("actor_hidden", (300,)), ("critic_hidden", (300,)), ("batch_size", 32), ("buffer_size", 30_000),
     ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False),
@@ -39,7 +39,7 @@ FIXES = (
     ("+kinematic-defaults", ("actor_lr_final", "actor_lr_decay_updates", "random_eps")),
 )
 """our changes to the tutorial's DDPG, as the config fields each one sets: an ablation row
-takes SEED_FAITHFUL and sets one group to the plain command's kinematic-mode value"""
+takes TUTORIAL_SETUP and sets one group to the plain command's kinematic-mode value"""
 
 
 def _with_fix(agent: tuple, fields: tuple) -> tuple:
@@ -58,22 +58,22 @@ def _learning_sooner(agent: tuple) -> tuple:
     return tuple((k, 1000 if k in ("learning_starts", "buffer_size") else v) for k, v in agent)
 
 
-def cells_for(models, modes, seeds: int, quick: bool, seed_row: bool, ablation: bool = False) -> list[Cell]:
+def cells_for(models, modes, seeds: int, quick: bool, tutorial_row: bool, ablation: bool = False) -> list[Cell]:
     budget = 3000 if quick else None
     episodes = 10 if quick else 100
     cells = [Cell(model, mode, seed, budget, eval_episodes=episodes) for model in models for mode in modes
              for seed in range(seeds)]
-    if seed_row:
-        # In quick mode, the seed-faithful row and its ablation rows alike.
+    if tutorial_row:
+        # In quick mode, the tutorial-faithful row and its ablation rows alike.
         shrink = _learning_sooner if quick else (lambda agent: agent)
-        agent = shrink(SEED_FAITHFUL)
-        cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="seed-faithful two_link kinematic",
+        agent = shrink(TUTORIAL_SETUP)
+        cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="tutorial-faithful two_link kinematic",
                        agent=agent, eval_episodes=episodes, mode_defaults=False) for seed in range(seeds)]
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="ours two_link kinematic square",
                        eval_episodes=episodes) for seed in range(seeds)]
         if ablation:
-            cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label=f"seed-faithful {fix}",
-                           agent=shrink(_with_fix(SEED_FAITHFUL, fields)), eval_episodes=episodes, mode_defaults=False)
+            cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label=f"tutorial-faithful {fix}",
+                           agent=shrink(_with_fix(TUTORIAL_SETUP, fields)), eval_episodes=episodes, mode_defaults=False)
                       for fix, fields in FIXES for seed in range(seeds)]
     return cells
 
@@ -86,18 +86,18 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--jobs", type=int, default=None, help="cells at once (default: the core count)")
     parser.add_argument("--quick", action="store_true", help="3,000-step cells and 10 held-out goals: a smoke check")
-    parser.add_argument("--no-seed-row", action="store_true", help="skip the seed-faithful comparison rows")
+    parser.add_argument("--no-tutorial-row", action="store_true", help="skip the tutorial-faithful comparison rows")
     parser.add_argument("--ablation", action="store_true",
-                        help="add a row per fix: the seed-faithful setup with that one of our changes")
+                        help="add a row per fix: the tutorial-faithful setup with that one of our changes")
     parser.add_argument("--out", default=None, help="sweep directory (default runs/kinematic_vs_dynamic[_quick])")
     parser.add_argument("--table-only", action="store_true",
                         help="train nothing: tabulate the finished cells and list the unfinished ones")
     args = parser.parse_args(argv)
 
     out = Path(args.out or ("runs/kinematic_vs_dynamic" + ("_quick" if args.quick else "")))
-    if args.ablation and args.no_seed_row:
-        parser.error("--ablation adds to the seed-faithful row: drop --no-seed-row")
-    cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_seed_row, args.ablation)
+    if args.ablation and args.no_tutorial_row:
+        parser.error("--ablation adds to the tutorial-faithful row: drop --no-tutorial-row")
+    cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_tutorial_row, args.ablation)
     started = time.perf_counter()
     if args.table_only:
         found = [(c, finished_summary(c, out)) for c in cells]

@@ -1,4 +1,4 @@
-"""What a policy does with the seeds' `square` goals, part of which no arm can reach.
+"""What a policy does with the tutorial's `square` goals, part of which no arm can reach.
 
     python -m benchmarks.unreachable --checkpoint RUN_DIR [RUN_DIR ...] [--episodes 200]
 

@@ -1,4 +1,4 @@
-"""MuJoCo's kinematics against the seeds' trigonometry (arm_mj.kinematic)."""
+"""MuJoCo's kinematics against the tutorial's trigonometry (arm_mj.kinematic)."""
 
 import mujoco
 import numpy as np

@@ -33,7 +33,7 @@ def test_geometry(name, n, joints):
     assert arm.joint_names == joints
     np.testing.assert_allclose(arm.link_lengths, [0.1] * n, atol=1e-12)
     assert arm.reach == pytest.approx(0.1 * n)
-    assert np.all(np.isinf(arm.joint_ranges[0]))  # the shoulder turns freely, as the seeds' does
+    assert np.all(np.isinf(arm.joint_ranges[0]))  # the shoulder turns freely, as the tutorial's does
     assert np.all(np.isfinite(arm.joint_ranges[1:]))
 
 

@@ -70,7 +70,7 @@ def test_table_only_tabulates_finished_cells_and_names_the_rest(tmp_path, capsys
     for name, success in (("two_link-kinematic-s0", 1.0), ("two_link-kinematic-s1", 0.9)):
         (out / name).mkdir(parents=True)
         (out / name / "summary.json").write_text(json.dumps(_summary(success, 800)))
-    args = ["--models", "two_link", "--modes", "kinematic", "--seeds", "3", "--no-seed-row", "--out", str(out)]
+    args = ["--models", "two_link", "--modes", "kinematic", "--seeds", "3", "--no-tutorial-row", "--out", str(out)]
     assert main([*args, "--table-only"]) == 0
     printed = capsys.readouterr().out
     assert "1 of 3 cells not finished, left out: two_link-kinematic-s2" in printed

@@ -1,4 +1,4 @@
-"""The seeds' task semantics: observation layout, reward, hold rule, goal modes, bad input."""
+"""The tutorial's task semantics: observation layout, reward, hold rule, goal modes, bad input."""
 
 
 import numpy as np
@@ -103,7 +103,7 @@ def test_leaving_the_goal_restarts_the_counter():
 
 
 def test_leaving_in_x_only_also_restarts_the_counter():
-    # The seeds' nested if skipped this reset when y stayed inside.
+    # The tutorial's nested if skipped this reset when y stayed inside.
     env = _env()
     _goal_on_finger(env)
     goal = env.physics.target().copy()

@@ -94,6 +94,30 @@ def test_resume_after_kill_9_continues_exactly(tmp_path):
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_resume_with_a_larger_budget_extends_the_run(smoke_run, tmp_path):
+    import shutil
+
+    src, _ = smoke_run
+    run = tmp_path / "extended"
+    shutil.copytree(src, run)
+    result = _train(["--resume", str(run), "--total-steps", "400", "--no-progress"], timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert torch.load(run / "checkpoint.pt", weights_only=True)["step"] == 400
+    assert [int(r["step"]) for r in _rows(run / "eval.csv")] == [100, 200, 300, 400]
+    assert [int(r["step"]) for r in _rows(run / "episodes.csv")] == [200, 400]  # 200-step episodes, none lost
+
+
+def test_resume_refuses_to_change_what_defines_the_run(smoke_run):
+    out, _ = smoke_run
+    before = (out / "checkpoint.pt").read_bytes()
+    for flags, named in ((["--mode", "kinematic"], "mode"), (["--gamma", "0.5"], "gamma"),
+                         (["--total-steps", "100"], "already trained 200")):
+        result = _train(["--resume", str(out), *flags, "--no-progress"], timeout=300)
+        assert result.returncode != 0
+        assert named in result.stderr
+    assert (out / "checkpoint.pt").read_bytes() == before
+
+
 def test_truncated_checkpoint_gives_a_clear_error(smoke_run, tmp_path):
     out, _ = smoke_run
     data = (out / "checkpoint.pt").read_bytes()
@@ -166,8 +190,8 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
     from arm_mj.run.config import default_agent_config
     from benchmarks.kinematic_vs_dynamic import cells_for
 
-    cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=False, seed_row=True)
-    faithful = next(c for c in cells if c.label.startswith("seed-faithful"))
+    cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=False, tutorial_row=True)
+    faithful = next(c for c in cells if c.label.startswith("tutorial-faithful"))
     ours = next(c for c in cells if c.label.startswith("ours"))
     faithful_cfg = faithful.agent_config()
     assert faithful_cfg.actor_lr == faithful_cfg.critic_lr == 1e-3
@@ -187,16 +211,16 @@ def test_the_ablation_rows_add_one_fix_each_and_all_fixes_together_are_our_defau
     import dataclasses
 
     from arm_mj.run.config import default_agent_config
-    from benchmarks.kinematic_vs_dynamic import FIXES, SEED_FAITHFUL, _with_fix, cells_for
+    from benchmarks.kinematic_vs_dynamic import FIXES, TUTORIAL_SETUP, _with_fix, cells_for
 
-    cells = cells_for(["two_link"], ["kinematic"], seeds=2, quick=False, seed_row=True, ablation=True)
-    faithful = dataclasses.asdict(next(c for c in cells if c.label.startswith("seed-faithful two_link")).agent_config())
+    cells = cells_for(["two_link"], ["kinematic"], seeds=2, quick=False, tutorial_row=True, ablation=True)
+    faithful = dataclasses.asdict(next(c for c in cells if c.label.startswith("tutorial-faithful two_link")).agent_config())
     for fix, fields in FIXES:
-        rows = [c for c in cells if c.label == f"seed-faithful {fix}"]
+        rows = [c for c in cells if c.label == f"tutorial-faithful {fix}"]
         assert [c.seed for c in rows] == [0, 1] and all(c.goal_mode == "square" for c in rows)
         changed = {k for k, v in dataclasses.asdict(rows[0].agent_config()).items() if faithful[k] != v}
         assert changed == set(fields), fix
-    everything = SEED_FAITHFUL
+    everything = TUTORIAL_SETUP
     for _, fields in FIXES:
         everything = _with_fix(everything, fields)
     from agents import DDPGConfig
@@ -207,8 +231,8 @@ def test_the_ablation_rows_add_one_fix_each_and_all_fixes_together_are_our_defau
 def test_quick_mode_lets_the_seed_faithful_row_and_its_ablation_rows_learn_within_the_budget():
     from benchmarks.kinematic_vs_dynamic import cells_for
 
-    cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=True, seed_row=True, ablation=True)
-    faithful = [c for c in cells if c.label.startswith("seed-faithful")]
+    cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=True, tutorial_row=True, ablation=True)
+    faithful = [c for c in cells if c.label.startswith("tutorial-faithful")]
     assert len(faithful) == 7  # the row and its six ablation rows
     for cell in faithful:
         cfg = cell.agent_config()

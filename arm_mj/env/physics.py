@@ -73,7 +73,6 @@ class ArmPhysics(dm_mujoco.Physics):
         self._any_unlimited = bool(self._unlimited.any())
         self._n = arm.n_joints
         self._command = np.zeros(self._n)
-        self._points = np.empty((self._n, 2))
         self.diverged = False
         mujoco.mj_kinematics(m, self._d)
         self.base = self._d.xanchor[self._base_joint, :2].copy()
@@ -86,16 +85,13 @@ class ArmPhysics(dm_mujoco.Physics):
     def joint_velocities(self) -> np.ndarray:
         return self._qvel[self._dof_adr]
 
-    def fill_joint_points(self, out: np.ndarray) -> np.ndarray:
-        """Write the (n, 2) joint points after the base (elbow, ..., finger) into `out`."""
+    def joint_points(self) -> np.ndarray:
+        """(n, 2): the points after the base (elbow, ..., finger), relative to the base."""
+        out = np.empty((self._n, 2))
         out[:-1] = self._xanchor[self._anchor_ids, :2]
         out[-1] = self._site_xpos[self._finger, :2]
         out -= self.base
         return out
-
-    def joint_points(self) -> np.ndarray:
-        """(n, 2): the points after the base (elbow, ..., finger), relative to the base."""
-        return self.fill_joint_points(np.empty((self._n, 2)))
 
     def joints_at_limit(self, tolerance: float = 0.01) -> np.ndarray:
         """(n,) bool: each limited joint within `tolerance` rad of one of its stops."""

@@ -17,8 +17,9 @@ from arm_mj.run.heldout import EVAL_SEED, HeldOutEvaluator
 from arm_mj.run.policy import run_config
 from arm_mj.run.loop import RunMismatchError, RunResult, Schedule, train_agent
 
-RESUMABLE_FIELDS = ("total_steps", "device", "eval_every", "checkpoint_every", "video")
-"""TrainConfig fields a resumed run may change; the others define the run"""
+RESUMABLE_FIELDS = ("out", "total_steps", "device", "eval_every", "checkpoint_every", "video")
+"""TrainConfig fields a resumed run may change (out: the run directory, wherever it now is);
+the others define the run"""
 
 
 class VideoEvaluator(HeldOutEvaluator):
