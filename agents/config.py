@@ -4,6 +4,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import math
 import textwrap
 from dataclasses import dataclass
 from functools import lru_cache
@@ -65,14 +66,13 @@ class DDPGConfig:
 
     def __post_init__(self):
         # JSON/argparse round trips turn tuples into lists; keep one canonical type.
-        self.actor_hidden = tuple(int(h) for h in self.actor_hidden)
-        self.critic_hidden = tuple(int(h) for h in self.critic_hidden)
+        self.actor_hidden = tuple(self.actor_hidden)
+        self.critic_hidden = tuple(self.critic_hidden)
         if self.noise not in ("gaussian", "ou", "none"):
             raise ValueError(f"noise must be gaussian, ou or none, got {self.noise!r}")
         if self.norm not in ("none", "layer", "batch"):
             raise ValueError(f"norm must be none, layer or batch, got {self.norm!r}")
-        if self.policy_delay < 1 or self.updates_per_step < 1:
-            raise ValueError("policy_delay and updates_per_step must be >= 1")
+        _check(self)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -115,3 +115,45 @@ def field_docstrings(cls) -> tuple[tuple[str, str], ...]:
                 and isinstance(nxt.value.value, str)):
             out.append((node.target.id, " ".join(nxt.value.value.split())))
     return tuple(out)
+
+
+_RANGES = {
+    "gamma": (0.0, 1.0, "a discount in [0, 1]"),
+    "tau": (0.0, 1.0, "a smoothing rate in [0, 1]"),
+    "random_eps": (0.0, 1.0, "a probability in [0, 1]"),
+}
+_POSITIVE = ("actor_lr", "critic_lr", "batch_size", "buffer_size", "updates_per_step", "policy_delay")
+_NON_NEGATIVE = ("learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
+                 "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2")
+_INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
+             "updates_per_step", "policy_delay")
+
+
+def _check(cfg: DDPGConfig) -> None:
+    """Refuse values that would fail deep inside the learner or silently mean something else."""
+    for name in _INTEGERS:
+        value = getattr(cfg, name)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{name} must be a whole number, got {value!r}")
+    for name in dataclasses.fields(cfg):
+        value = getattr(cfg, name.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{name.name} must be a finite number, got {value!r}")
+    for name, (low, high, what) in _RANGES.items():
+        value = getattr(cfg, name)
+        if not low <= value <= high:
+            raise ValueError(f"{name} must be {what}, got {value!r}")
+    for name in _POSITIVE:
+        if getattr(cfg, name) <= 0:
+            raise ValueError(f"{name} must be positive, got {getattr(cfg, name)!r}")
+    for name in _NON_NEGATIVE:
+        if getattr(cfg, name) < 0:
+            raise ValueError(f"{name} must be zero or more, got {getattr(cfg, name)!r}")
+    if cfg.actor_lr_final is not None and not (math.isfinite(cfg.actor_lr_final) and cfg.actor_lr_final > 0):
+        raise ValueError(f"actor_lr_final must be positive, got {cfg.actor_lr_final!r}")
+    if cfg.actor_lr_final is not None and cfg.actor_lr_decay_updates < 1:
+        raise ValueError("actor_lr_final needs actor_lr_decay_updates >= 1: the updates to decay over")
+    for name in ("actor_hidden", "critic_hidden"):
+        widths = getattr(cfg, name)
+        if not widths or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in widths):
+            raise ValueError(f"{name} must be one or more layer widths of at least 1, got {list(widths)}")

@@ -12,15 +12,26 @@ import json
 import sys
 from pathlib import Path
 
+from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
 
+
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m arm_mj.evaluate", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(prog="python -m arm_mj.evaluate", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True, help="checkpoint.pt or its run directory")
-    parser.add_argument("--episodes", type=int, default=100, help="held-out goals (default 100)")
+    parser.add_argument("--episodes", type=positive_int, default=100, help="held-out goals (default 100)")
     parser.add_argument("--out", help="JSON file to write (default: <run dir>/evaluation.json)")
     args = parser.parse_args(argv)
+    run_dir = Path(args.checkpoint) if Path(args.checkpoint).is_dir() else Path(args.checkpoint).parent
+    out = Path(args.out) if args.out else run_dir / "evaluation.json"
+    if out.is_dir():
+        parser.error(f"--out {out} is a directory: name a .json file")
 
+    from arm_mj.render.gl import ignore_gl_setting
+
+    ignore_gl_setting()  # evaluation renders nothing: MUJOCO_GL is no concern of it
+    from arm_mj.run.checkpoint import write_json
     from arm_mj.run.heldout import evaluate
     from arm_mj.run.policy import load_policy
 
@@ -29,10 +40,13 @@ def main(argv=None) -> int:
     env.close()
     summary = {"checkpoint": str(args.checkpoint), "model": cfg.model, "mode": cfg.mode,
                "goal_mode": cfg.goal_mode, **summary}
-    run_dir = Path(args.checkpoint) if Path(args.checkpoint).is_dir() else Path(args.checkpoint).parent
-    out = Path(args.out) if args.out else run_dir / "evaluation.json"
-    out.write_text(json.dumps({**summary, "episodes_detail": [r.__dict__ for r in results]}, indent=2) + "\n")
-    print(json.dumps(summary, indent=2))
+    # Printed first: a write that fails must not lose the evaluation.
+    print(json.dumps(summary, indent=2), flush=True)
+    try:
+        write_json(out, {**summary, "episodes_detail": [r.__dict__ for r in results]})
+    except OSError as err:
+        raise OSError(f"cannot write {out} ({err.strerror or err}); the evaluation is printed above: "
+                      f"pass --out to a writable file to keep its per-episode detail") from None
     print(f"wrote {out}")
     return 0
 

@@ -16,6 +16,8 @@ import sys
 import typing
 from pathlib import Path
 
+from arm_mj.run.cli_support import reports_errors
+
 
 def _add_dataclass_options(parser: argparse.ArgumentParser, cls, title: str, skip=()) -> None:
     from agents.config import field_docstrings
@@ -49,7 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     from agents import DDPGConfig
     from arm_mj.run.config import TrainConfig
 
-    parser = argparse.ArgumentParser(
+    from arm_mj.run.cli_support import OneLineParser
+
+    parser = OneLineParser(
         prog="python -m arm_mj.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--resume", metavar="RUN_DIR",
@@ -61,23 +65,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@reports_errors
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from agents import DDPGConfig
     from arm_mj.run.config import TrainConfig
 
     run_changes, agent_changes = _overrides(args, TrainConfig), _overrides(args, DDPGConfig)
-    if run_changes.get("video"):
-        from arm_mj.render.gl import choose_gl_backend
+    from arm_mj.render.gl import choose_gl_backend, ignore_gl_setting
 
+    # Before MuJoCo is imported, which reads MUJOCO_GL once. A run that renders no video
+    # opens no GL context, so a MUJOCO_GL it cannot use is no concern of it.
+    wants_video = run_changes.get("video")
+    if wants_video is None and args.resume is not None:
+        from arm_mj.run import checkpoint  # torch only: MuJoCo stays unimported
+
+        wants_video = checkpoint.run_config(checkpoint.load(args.resume)).get("video", False)
+    if wants_video:
         choose_gl_backend()
+    else:
+        ignore_gl_setting()
     from arm_mj.run.config import default_agent_config
     from arm_mj.run.training import resume_config, train
 
     if args.resume is None:
+        from arm_mj.env.models import load_arm
+        from arm_mj.run.rundir import check_fresh
+
         train_cfg = TrainConfig(**run_changes)
         agent_cfg = default_agent_config(train_cfg.mode, **agent_changes)
         resolved = train_cfg.resolved()
+        load_arm(resolved.model, resolved.mode)  # a bad model file is reported before anything starts
+        check_fresh(Path(resolved.out))
         print(f"training {resolved.model} ({resolved.mode}, {resolved.goal_mode} goals) for "
               f"{resolved.total_steps:,} steps, seed {resolved.seed}, into {resolved.out}")
         print(agent_cfg.describe())

@@ -9,6 +9,7 @@ adding one actuator per joint that takes its numbers from the file's `servo` or
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from pathlib import Path
 
 import mujoco
@@ -87,6 +88,13 @@ class ArmModel:
     def reach(self) -> float:
         """R: the sum of the link lengths."""
         return float(self.link_lengths.sum())
+
+    def fingerprint(self) -> str:
+        """SHA-256 of the compiled model (MuJoCo's binary form): an edited model file,
+        or one of the same name elsewhere, gives another value."""
+        buffer = np.zeros(mujoco.mj_sizeModel(self.model), dtype=np.uint8)
+        mujoco.mj_saveModel(self.model, None, buffer)
+        return hashlib.sha256(buffer.tobytes()).hexdigest()
 
 
 def load_arm(name_or_path: str | Path, mode: str = "torque") -> ArmModel:

@@ -67,3 +67,8 @@ def load(path: str | Path, map_location="cpu") -> dict:
             f"pass a checkpoint.pt written by python -m arm_mj.train"
         )
     return state
+
+
+def run_config(state: dict) -> dict:
+    """The run's config stored in a checkpoint (as 'train_config' before 0.2)."""
+    return state["run_config"] if "run_config" in state else state["train_config"]

@@ -4,6 +4,7 @@ defaults the plain command uses per arm and actuator mode."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 from agents import DDPGConfig
@@ -68,12 +69,44 @@ class TrainConfig:
     video: bool = False
     """write a short evaluation clip at each evaluation (needs off-screen OpenGL)"""
 
+    def __post_init__(self):
+        from arm_mj.env.models import MODES
+        from arm_mj.env.task import GOAL_MODES
+
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.goal_mode not in GOAL_MODES:
+            raise ValueError(f"goal_mode must be one of {', '.join(GOAL_MODES)}, got {self.goal_mode!r}")
+        for name, low in (("total_steps", 1), ("seed", 0), ("eval_every", 1), ("eval_episodes", 1),
+                          ("checkpoint_every", 1), ("hold_steps", 0)):
+            value = getattr(self, name)
+            if value is None and name in ("total_steps", "eval_every"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
+        if not (isinstance(self.control_dt, (int, float)) and math.isfinite(self.control_dt) and self.control_dt > 0):
+            raise ValueError(f"control_dt must be a positive number of seconds, got {self.control_dt!r}")
+        if self.device is not None:
+            import torch
+
+            try:
+                torch.device(self.device)
+            except RuntimeError:
+                raise ValueError(f"device {self.device!r} is not a torch device: use cpu or cuda") from None
+
     def resolved(self) -> "TrainConfig":
-        """Every None replaced by the default it stands for."""
-        arm = Path(self.model).stem
+        """Every None replaced by the default it stands for, and a model file given by a
+        path made absolute, so that the run can be resumed and evaluated from anywhere."""
+        from arm_mj.env.models import resolve_model_path
+
+        model = self.model
+        if Path(model).expanduser().is_file():
+            model = str(resolve_model_path(model))
+        arm = Path(model).stem
         steps = self.total_steps if self.total_steps is not None else DEFAULT_STEPS.get((arm, self.mode), 200_000)
         return dataclasses.replace(
             self,
+            model=model,
             total_steps=steps,
             out=self.out or f"runs/{arm}-{self.mode}-{self.goal_mode}-s{self.seed}",
             eval_every=self.eval_every if self.eval_every is not None else max(steps // 10, MIN_EVAL_EVERY),

@@ -21,6 +21,7 @@ import numpy as np
 from agents import DDPG, DDPGConfig, ReplayBuffer
 from agents.rng import get_rng_state, set_rng_state
 from arm_mj.run import checkpoint
+from arm_mj.run.rundir import RunLock, check_fresh
 
 EPISODE_FIELDS = ("episode", "step", "length", "return", "reward_per_step", "success", "final_distance")
 
@@ -124,8 +125,8 @@ class CsvLog:
         self.path, self.fields = path, fields
         rows = []
         if keep_until is not None and path.exists():
-            with path.open() as f:
-                rows = [r for r in csv.DictReader(f) if int(r["step"]) <= keep_until]
+            with path.open(newline="") as f:
+                rows = [r for r in csv.DictReader(f) if _whole(r, fields) and int(r["step"]) <= keep_until]
         with path.open("w", newline="") as f:
             writer = csv.DictWriter(f, fields)
             writer.writeheader()
@@ -136,6 +137,11 @@ class CsvLog:
         self.rows.append(row)
         with self.path.open("a", newline="") as f:
             csv.DictWriter(f, self.fields).writerow(row)
+
+
+def _whole(row: dict, fields) -> bool:
+    """A complete row: a kill while appending can leave the last row torn."""
+    return None not in row and all(row.get(k) is not None for k in fields) and row["step"].isdigit()
 
 
 def config_changes(a: dict | None, b: dict) -> list[str]:
@@ -159,6 +165,7 @@ def train_agent(
     device: str | None = None,
     resume: bool = False,
     run_config: dict | None = None,
+    metadata: dict | None = None,
     buffer_capacity: int | None = None,
     progress: bool = True,
     on_evaluation: Callable[[int, dict, float], bool | None] | None = None,
@@ -169,18 +176,31 @@ def train_agent(
     TensorBoard scalars in tb/ and checkpoint.pt (atomically, at episode ends).
     With `resume`, continues from out/checkpoint.pt exactly as an uninterrupted
     run would have gone on; the checkpoint's agent config must equal `agent_cfg`.
-    `run_config` (JSON-able) is stored in the checkpoint for whoever loads it.
+    `run_config` and `metadata` (JSON-able) are stored in the checkpoint for whoever
+    loads it; `metadata` says what the run was trained on (e.g. a model's fingerprint).
     `on_evaluation(step, summary, train_time_s)` is called after each evaluation
     (train_time_s: the run's time so far, evaluations excluded); a true return
     ends the run there.
     `seed_env_reset`: the training env's first reset is reset(seed=seed); False
     keeps the env's own seeding (a dm_control task is seeded at construction).
+    A new run refuses a directory that holds one; one process at a time holds
+    the directory (RunDirectoryError).
     """
+    out = Path(out)
+    if not resume:
+        check_fresh(out)
+    with RunLock(out):
+        return _train_locked(make_env, agent_cfg, evaluator, out, schedule, seed=seed, seed_env_reset=seed_env_reset,
+                             device=device, resume=resume, run_config=run_config, metadata=metadata,
+                             buffer_capacity=buffer_capacity,
+                             progress=progress, on_evaluation=on_evaluation)
+
+
+def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_env_reset, device, resume, run_config,
+                  metadata, buffer_capacity, progress, on_evaluation) -> RunResult:
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     state = checkpoint.load(out) if resume else None
     if state is not None:
         changed = config_changes(state["agent"]["config"], agent_cfg.to_dict())
@@ -192,6 +212,7 @@ def train_agent(
             raise RunMismatchError(
                 f"{out} has already trained {state['step']:,} steps, more than the {schedule.total_steps:,} asked "
                 f"for: ask for at least {state['step']:,} steps to extend it")
+    checkpoint.write_json(out / "config.json", {"run": run_config or {}, "agent": agent_cfg.to_dict()})
 
     env = make_env()
     obs_dim, act_space = env.observation_space.shape[0], env.action_space
@@ -232,6 +253,7 @@ def train_agent(
         checkpoint.save(
             {
                 "run_config": run_config or {},
+                "metadata": metadata or {},
                 "agent": agent.state_dict(),
                 "buffer": buffer.state_dict(),
                 "evaluator": evaluator.state_dict(),

@@ -4,19 +4,31 @@ from __future__ import annotations
 
 from agents import DDPG, DDPGConfig
 from arm_mj.env.gym_env import make_env
+from arm_mj.env.models import ModelError, load_arm
 from arm_mj.run import checkpoint
 from arm_mj.run.config import TrainConfig
 
 
-def run_config(state: dict) -> dict:
-    """The TrainConfig a checkpoint was trained with (stored as 'train_config' before 0.2)."""
-    return state["run_config"] if "run_config" in state else state["train_config"]
+def check_same_model(state: dict, cfg: TrainConfig, where) -> None:
+    """Refuse a model that is not the one the checkpoint was trained on."""
+    saved = state.get("metadata", {}).get("model_fingerprint")
+    try:
+        arm = load_arm(cfg.model, cfg.mode)
+    except ModelError as err:
+        raise checkpoint.CheckpointError(f"{where} was trained on the model {cfg.model}, which cannot be loaded "
+                                         f"now ({err})") from None
+    if saved is not None and arm.fingerprint() != saved:
+        raise checkpoint.CheckpointError(
+            f"{where} was trained on another model than {arm.path} is now (the compiled models differ: "
+            f"fingerprint {saved[:12]} in the checkpoint, {arm.fingerprint()[:12]} now): restore the model "
+            f"file the run was trained on, or train a new run")
 
 
 def load_policy(checkpoint_path, device: str | None = "cpu"):
     """(greedy policy, env, TrainConfig) from a checkpoint: the env is built as the run trained."""
     state = checkpoint.load(checkpoint_path)
-    cfg = TrainConfig(**run_config(state))
+    cfg = TrainConfig(**checkpoint.run_config(state))
+    check_same_model(state, cfg, f"checkpoint {checkpoint_path}")
     env = make_env(cfg.model, cfg.mode, **cfg.env_kwargs())
     if env.observation_space.shape[0] != state["obs_dim"]:
         raise checkpoint.CheckpointError(

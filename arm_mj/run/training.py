@@ -14,7 +14,7 @@ from arm_mj.env.models import load_arm
 from arm_mj.run import checkpoint, plots
 from arm_mj.run.config import TrainConfig
 from arm_mj.run.heldout import EVAL_SEED, HeldOutEvaluator
-from arm_mj.run.policy import run_config
+from arm_mj.run.policy import check_same_model
 from arm_mj.run.loop import RunMismatchError, RunResult, Schedule, train_agent
 
 RESUMABLE_FIELDS = ("out", "total_steps", "device", "eval_every", "checkpoint_every", "video")
@@ -41,7 +41,8 @@ def resume_config(run_dir: str | Path, changes: dict) -> tuple[TrainConfig, DDPG
     """The configs of the run in `run_dir`, with `changes` (TrainConfig fields) applied
     where a resumed run may change them; any other change is a RunMismatchError."""
     state = checkpoint.load(run_dir)
-    saved = TrainConfig(**run_config(state))
+    saved = TrainConfig(**checkpoint.run_config(state))
+    check_same_model(state, saved, f"the run in {run_dir}")
     refused = sorted(k for k, v in changes.items() if k not in RESUMABLE_FIELDS and getattr(saved, k) != v)
     if refused:
         raise RunMismatchError(
@@ -55,8 +56,12 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
     """Train, evaluate and checkpoint into cfg.out; returns the summary also written to summary.json."""
     cfg = cfg.resolved()
     run_dir = Path(cfg.out)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    checkpoint.write_json(run_dir / "config.json", {"train": dataclasses.asdict(cfg), "agent": agent_cfg.to_dict()})
+    if cfg.device is not None and cfg.device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {cfg.device!r}: torch sees no CUDA device here; pass --device cpu")
+    arm = load_arm(cfg.model, cfg.mode)
     env_factory = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
     eval_env = env_factory()
     evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos") if cfg.video
@@ -65,6 +70,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
         env_factory, agent_cfg, evaluator, run_dir,
         Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
         seed=cfg.seed, device=cfg.device, resume=resume, run_config=dataclasses.asdict(cfg),
+        metadata={"model_path": str(arm.path), "model_fingerprint": arm.fingerprint()},
         buffer_capacity=min(agent_cfg.buffer_size, cfg.total_steps), progress=progress,
     )
     summary = summarize_run(cfg, agent_cfg, result)
