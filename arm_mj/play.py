@@ -17,8 +17,10 @@ import time
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m arm_mj.play", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    from arm_mj.run.cli_support import OneLineParser, one_line
+
+    parser = OneLineParser(prog="python -m arm_mj.play", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True, help="checkpoint.pt or its run directory")
     args = parser.parse_args(argv)
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -26,12 +28,24 @@ def main(argv=None) -> int:
               f"Render a video instead: python -m arm_mj.video --checkpoint {args.checkpoint}", file=sys.stderr)
         return 2
 
+    from arm_mj.render.gl import ignore_gl_setting
+
+    # The viewer opens its own window: MUJOCO_GL (off-screen) is not used, and a value that
+    # dm_control's import refuses (MUJOCO_GL=EGL) must not stop the demo.
+    ignore_gl_setting()
+
     import mujoco.viewer
 
+    from arm_mj.env.models import ModelError
+    from arm_mj.run.checkpoint import CheckpointError
     from arm_mj.run.demo import PlayLoop
     from arm_mj.run.policy import load_policy
 
-    policy, env, _ = load_policy(args.checkpoint)
+    try:
+        policy, env, _ = load_policy(args.checkpoint)
+    except (CheckpointError, ModelError, ValueError) as err:
+        print(f"error: {one_line(err)}", file=sys.stderr)
+        return 2
     loop = PlayLoop(env, policy)
     loop.reset(seed=0)
     physics = loop.env.physics

@@ -12,6 +12,7 @@ the hold rule; the goal square turns green while the finger is on it.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -24,7 +25,6 @@ def _policy_source(spec: str, model: str, mode: str, goal_mode: str):
     """(policy, env, label) for a checkpoint path, 'random', 'zero', or (for the
     second half of a side-by-side) an actuator mode name with the same policy kind."""
     from arm_mj.env.gym_env import make_env
-    from arm_mj.run.policy import load_policy
 
     if spec in ("random", "zero"):
         env = make_env(model, mode, goal_mode=goal_mode)
@@ -33,13 +33,35 @@ def _policy_source(spec: str, model: str, mode: str, goal_mode: str):
             return (lambda obs: np.zeros(n, dtype=np.float32)), env, f"{Path(model).stem} {mode}: zero policy"
         rng = np.random.default_rng(0)
         return (lambda obs: rng.uniform(-1, 1, n).astype(np.float32)), env, f"{Path(model).stem} {mode}: random"
+    from arm_mj.run.policy import load_policy  # torch: only for a checkpoint
+
     policy, env, cfg = load_policy(spec)
     return policy, env, f"{Path(cfg.model).stem} {cfg.mode}: {Path(spec).name}"
 
 
+def _check_arguments(args) -> None:
+    """The checks that need no model and no OpenGL: they run before anything is loaded."""
+    from arm_mj.render.recording import check_video_path
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0 (reset seeds are non-negative), got {args.seed}")
+    for name in ("width", "height"):
+        if getattr(args, name) <= 0:
+            raise ValueError(f"--{name} must be a positive number of pixels, got {getattr(args, name)}")
+    if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
+        raise ValueError(f"--fps must be a positive number of frames per second, got {args.fps:g}; "
+                         "leave it out for real time")
+    if args.out is not None:
+        check_video_path(args.out)
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m arm_mj.video", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    from arm_mj.run.cli_support import OneLineParser
+
+    parser = OneLineParser(prog="python -m arm_mj.video", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--checkpoint", help="checkpoint.pt or its run directory")
     source.add_argument("--policy", choices=("random", "zero"), help="a policy that needs no checkpoint")
@@ -59,19 +81,43 @@ def main(argv=None) -> int:
 
     from arm_mj.env.frames import RenderError
     from arm_mj.render.gl import choose_gl_backend
+    from arm_mj.run.cli_support import one_line
 
     try:
-        choose_gl_backend()
-        return _render(args)
-    except RenderError as err:
-        print(f"error: {err}", file=sys.stderr)
+        _check_arguments(args)
+        choose_gl_backend()  # before MuJoCo is imported
+    except (RenderError, ValueError) as err:
+        print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
+
+    try:
+        return _render(args)
+    except Exception as err:
+        if not isinstance(err, _user_errors()):
+            raise
+        print(f"error: {one_line(err)}", file=sys.stderr)
+        return 2
+
+
+def _user_errors() -> tuple[type[Exception], ...]:
+    """RenderError, ModelError, CheckpointError, ValueError: the errors whose message says what to do.
+
+    An error class is only looked up if its module was imported (it cannot have been raised
+    otherwise), so that a --policy video never imports torch just to name CheckpointError."""
+    from arm_mj.env.frames import RenderError
+
+    errors = [RenderError, ValueError]
+    for module, name in (("arm_mj.env.models", "ModelError"), ("arm_mj.run.checkpoint", "CheckpointError")):
+        if module in sys.modules:
+            errors.append(getattr(sys.modules[module], name))
+    return tuple(errors)
 
 
 def _render(args) -> int:
     from tqdm import tqdm
 
-    from arm_mj.render.recording import rollout_frames, side_by_side, write_frames
+    from arm_mj.env.frames import check_frame_settings
+    from arm_mj.render.recording import check_video_path, rollout_frames, side_by_side, write_frames
 
     first = args.checkpoint or args.policy
     sources = [_policy_source(first, args.model, args.mode, args.goal_mode)]
@@ -82,17 +128,23 @@ def _render(args) -> int:
         else:
             sources.append(_policy_source(second, args.model, args.mode, args.goal_mode))
     name = "_vs_".join(label.split(":")[0].replace(" ", "-") for _, _, label in sources)
-    out = Path(args.out or f"videos/{name}.mp4")
+    out = check_video_path(args.out or f"videos/{name}.mp4")
+    # Every source's model and camera, before the first frame: no rendering is wasted on a size it cannot take.
+    for _, env, _ in sources:
+        check_frame_settings(env.unwrapped.physics.model.ptr, args.width, args.height, args.camera)
     with tqdm(total=args.episodes * len(sources), unit="episode", desc="rendering") as bar:
         clips = [
             rollout_frames(env, policy, args.episodes, args.seed, args.width, args.height, args.camera, label, bar)
             for policy, env, label in sources
         ]
     frames = [f for clip in clips[0] for f in clip] if len(clips) == 1 else side_by_side(*clips)
-    fps = args.fps or sources[0][1].metadata["render_fps"]
+    fps = args.fps if args.fps is not None else sources[0][1].metadata["render_fps"]
     for _, env, _ in sources:
         env.close()
-    write_frames(frames, out, fps)
+    try:
+        write_frames(frames, out, fps)
+    except OSError as err:  # the file system refused after the checks passed (full disk, a race)
+        raise ValueError(f"cannot write {out}: {err}; free space or choose another --out") from err
     print(f"wrote {out} ({len(frames)} frames, {frames[0].shape[1]}x{frames[0].shape[0]}, {fps:g} fps)")
     return 0
 

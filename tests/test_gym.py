@@ -93,7 +93,7 @@ def test_reset_options_place_goal_and_pose():
 
 
 def test_truncation_at_the_time_limit_not_termination():
-    env = gym.make("arm_mj/TwoLinkKinematic-v0", goal_mode="fixed", goal=(0.0, 0.0))
+    env = gym.make("arm_mj/TwoLinkKinematic-v0", hold_steps=1000)
     env.reset(seed=0)
     for t in range(1, 201):
         _, _, terminated, truncated, _ = env.step(np.zeros(2, dtype=np.float32))

@@ -123,7 +123,7 @@ def test_hold_steps_is_configurable():
 
 def test_time_limit_is_a_truncation_of_exactly_200_or_300_steps(arm_mode):
     model, mode = arm_mode
-    env = environment.load(model, mode, seed=1, goal_mode="fixed", goal=(0.0, 0.0))
+    env = environment.load(model, mode, seed=1, hold_steps=1000)
     env.reset()
     count = 0
     while True:
@@ -215,7 +215,7 @@ def test_divergence_ends_the_episode_with_a_warning_and_finite_observations():
 def test_position_servo_and_torque_arm_stop_within_a_control_step():
     # The dynamics numbers are chosen for this (assets/README.md).
     for mode, push in [("position", 1.0), ("torque", 1.0)]:
-        env = _env(mode=mode, goal_mode="fixed", goal=(0.0, 0.0))
+        env = _env(mode=mode, hold_steps=1000)
         env.physics.set_joint_angles([0.0, 0.5])
         for _ in range(5):
             env.step(np.full(2, push))

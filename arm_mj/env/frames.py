@@ -7,6 +7,7 @@ choosing an OpenGL back-end and writing videos are the render layer's
 
 from __future__ import annotations
 
+import numbers
 import os
 
 import numpy as np
@@ -22,6 +23,30 @@ class RenderError(RuntimeError):
     """No OpenGL context could be made for off-screen rendering."""
 
 
+def check_frame_settings(model, width, height, camera: str) -> None:
+    """Raise ValueError unless `model` (a mujoco.MjModel) can render `width` x `height`
+    frames from `camera`: positive integer sizes within its off-screen buffer, a camera it has.
+
+    Checked before a renderer is made, so that a size or camera mistake is never
+    reported as a missing OpenGL library.
+    """
+    import mujoco
+
+    for name, value in (("width", width), ("height", height)):
+        if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value <= 0:
+            raise ValueError(f"frame {name} must be a positive integer number of pixels, got {value!r}")
+    offwidth, offheight = model.vis.global_.offwidth, model.vis.global_.offheight
+    if width > offwidth or height > offheight:
+        raise ValueError(
+            f"frame size {width}x{height} is larger than the model's off-screen buffer {offwidth}x{offheight}: "
+            f"lower the size, or raise <visual><global offwidth=\"{max(width, offwidth)}\" "
+            f"offheight=\"{max(height, offheight)}\"/></visual> in the model"
+        )
+    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+        names = [model.camera(i).name for i in range(model.ncam)]
+        raise ValueError(f"no camera named '{camera}' in the model; it has: {', '.join(names) or 'none'}")
+
+
 class FrameRenderer:
     """RGB frames of a physics from one of its named cameras.
 
@@ -33,12 +58,12 @@ class FrameRenderer:
     def __init__(self, model, width: int = 320, height: int = 240, camera: str = "top"):
         import mujoco
 
-        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
-            names = [model.camera(i).name for i in range(model.ncam)]
-            raise ValueError(f"no camera named '{camera}' in the model; it has: {', '.join(names) or 'none'}")
+        check_frame_settings(model, width, height, camera)
         self.camera = camera
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
+        except (ValueError, TypeError):
+            raise  # arguments MuJoCo refused, not a missing GL library
         except Exception as err:
             backend = os.environ.get("MUJOCO_GL", "unset (MuJoCo then tries GLFW, which needs a display)")
             raise RenderError(f"cannot start off-screen rendering with MUJOCO_GL={backend}: {err}. {GL_FIX}") from err

@@ -4,6 +4,8 @@ place where an action becomes motion in each actuator mode."""
 from __future__ import annotations
 
 import copy
+import math
+import numbers
 import warnings
 
 import mujoco
@@ -28,6 +30,11 @@ class ArmPhysics(dm_mujoco.Physics):
 
     @classmethod
     def from_arm(cls, arm: ArmModel, control_dt: float = 0.1, physics_dt: float | None = None) -> "ArmPhysics":
+        for name, value in (("control_dt", control_dt), ("physics_dt", physics_dt)):
+            if value is None and name == "physics_dt":
+                continue
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number of seconds, got {value!r}")
         if control_dt <= 0:
             raise ValueError(f"control_dt must be positive, got {control_dt}")
         model = copy.copy(arm.model)  # timestep is set per physics, not on the shared ArmModel

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import collections
 import math
+import numbers
 
 import numpy as np
 from dm_control.suite import base
@@ -71,20 +72,33 @@ class ReachTask(base.Task):
             raise ValueError(f"unknown goal_mode '{goal_mode}': choose one of {', '.join(GOAL_MODES)}")
         if reward not in REWARD_TYPES:
             raise ValueError(f"unknown reward '{reward}': choose one of {', '.join(REWARD_TYPES)}")
+        if not isinstance(hold_steps, numbers.Integral) or isinstance(hold_steps, bool):
+            raise ValueError(f"hold_steps must be a whole number of steps, got {hold_steps!r}: pass an int >= 0")
         if hold_steps < 0:
             raise ValueError(f"hold_steps must be >= 0, got {hold_steps}")
+        try:
+            fixed_goal = np.asarray(goal, dtype=float)
+        except (TypeError, ValueError):
+            fixed_goal = None
+        if fixed_goal is None or fixed_goal.shape != (2,):
+            raise ValueError(f"goal must be two numbers (x, y) in metres, got {goal!r}: pass e.g. goal=(-0.1, -0.1)")
+        if not np.isfinite(fixed_goal).all():
+            raise ValueError(f"goal {tuple(fixed_goal.tolist())} contains NaN or infinity: pass two finite numbers "
+                             f"(x, y) in metres")
+        try:
+            goal_speed = float(goal_speed)
+        except (TypeError, ValueError):
+            raise ValueError(f"goal_speed must be a number (m/s), got {goal_speed!r}") from None
+        if not math.isfinite(goal_speed) or goal_speed < 0 or (goal_mode == "moving" and goal_speed == 0):
+            need = "> 0 for goal_mode 'moving'" if goal_mode == "moving" else ">= 0"
+            raise ValueError(f"goal_speed must be a finite number {need} (m/s), got {goal_speed}")
         super().__init__(random=random)
         self._generator = np.random.RandomState(random) if not isinstance(
             random, (np.random.RandomState, np.random.Generator)) else random
         self.arm = arm
         self.goal_mode = goal_mode
-        self.fixed_goal = np.asarray(goal, dtype=float).reshape(2)
-        if goal_mode == "fixed" and np.abs(self.fixed_goal).max() > arm.reach:
-            raise ValueError(
-                f"fixed goal {self.fixed_goal.tolist()} lies outside the square of side 2R around the base "
-                f"(R = {arm.reach:.3f} m): place it within +-{arm.reach:.3f} m on each axis"
-            )
-        self.goal_speed = float(goal_speed)
+        self.fixed_goal = fixed_goal
+        self.goal_speed = goal_speed
         self.hold_steps = int(hold_steps)
         self.reward_type = reward
         self.velocities = arm.mode != "kinematic" if velocities is None else bool(velocities)
@@ -92,6 +106,16 @@ class ReachTask(base.Task):
         self.n = arm.n_joints
         self.reach = arm.reach
         self.r_min, self.r_max = reachable_annulus(arm)
+        if goal_mode == "fixed":
+            x, y = self.fixed_goal.tolist()
+            radius = math.hypot(x, y)
+            if radius < self.r_min or radius > self.r_max:
+                beyond = ("; it lies outside the square of side 2R around the base" if max(abs(x), abs(y)) > arm.reach
+                          else "")
+                raise ValueError(
+                    f"fixed goal {(x, y)} is {radius:.3f} m from the base, outside the reachable annulus "
+                    f"{self.r_min:.3f} m <= r <= {self.r_max:.3f} m of this arm{beyond}: place it inside"
+                )
         self._ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
         self.obs_size = 4 * self.n + 1 + (self.n if self.velocities else 0)
         self._layout, self._base_offset = self._observation_layout(np.zeros(2))
@@ -190,6 +214,11 @@ class ReachTask(base.Task):
         """Finger-to-goal distance (m)."""
         return math.hypot(*self.finger_to_goal(physics))
 
+    def _distance_and_on_goal(self, physics: ArmPhysics) -> tuple[float, bool]:
+        # Both from one read of the sensors: reward and info need the pair on every step.
+        dx, dy = self.finger_to_goal(physics)
+        return math.hypot(dx, dy), abs(dx) < self.half_size and abs(dy) < self.half_size
+
     def _observation_layout(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values."""
         n, R = self.n, self.reach
@@ -254,14 +283,13 @@ class ReachTask(base.Task):
 
     def reward_terms(self, physics: ArmPhysics) -> dict[str, float]:
         """The reward's terms for the current state; `get_reward` is exactly their sum."""
-        distance = self.distance(physics)
+        return self._reward_terms(*self._distance_and_on_goal(physics))
+
+    def _reward_terms(self, distance: float, on_goal: bool) -> dict[str, float]:
         if self.reward_type == "tolerance":
             value = rewards.tolerance(distance, bounds=(0.0, self.half_size), margin=self.reach)
             return {"reward_tolerance": float(value)}
-        return {
-            "reward_distance": -distance / (2 * self.reach),
-            "reward_on_goal": 1.0 if self.on_goal(physics) else 0.0,
-        }
+        return {"reward_distance": -distance / (2 * self.reach), "reward_on_goal": 1.0 if on_goal else 0.0}
 
     def get_reward(self, physics: ArmPhysics) -> float:
         return float(sum(self.reward_terms(physics).values()))
@@ -279,14 +307,14 @@ class ReachTask(base.Task):
         return None
 
     def info(self, physics: ArmPhysics) -> dict:
-        distance = self.distance(physics)
+        distance, on_goal = self._distance_and_on_goal(physics)
         info = {
             "distance": distance,
-            "on_goal": self.on_goal(physics),
+            "on_goal": on_goal,
             "hold": self.hold,
             "is_success": self.succeeded,
             "diverged": physics.diverged,
-            **self.reward_terms(physics),
+            **self._reward_terms(distance, on_goal),
         }
         if self.goal_mode == "moving":
             info["tracking_error"] = distance

@@ -3,12 +3,18 @@ goal and the hold progress; the goal square turns green while the finger is on i
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+import uuid
 from pathlib import Path
 
 import numpy as np
 
 from arm_mj.env.frames import FrameRenderer
 from arm_mj.env.rollout import run_episode
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
 def _overlay(frame: np.ndarray, lines: list[str], hold: int, hold_steps: int, title: str | None) -> np.ndarray:
@@ -69,16 +75,90 @@ def rollout_frames(env, policy, episodes: int, seed: int, width, height, camera,
         recorder.close()
 
 
+def check_video_path(path: str | Path) -> Path:
+    """Raise ValueError unless a video can be written to `path`; call it before rendering.
+
+    The name must end .mp4 or .gif and not be a directory; its directory must
+    exist, or be creatable, and be writable; .mp4 needs ffmpeg. Nothing is
+    created on disk.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, not a video file: give a file name in it, e.g. {path / 'video.mp4'}")
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        given = f"'{path.suffix}'" if path.suffix else "no extension"
+        raise ValueError(f"cannot write a video to {path} ({given}): name the file .mp4 or .gif, the two supported")
+    existing = path.absolute().parent
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"cannot create the directory {path.parent}: {existing} is a file; choose another path")
+    if not _writable(existing):
+        raise ValueError(f"cannot write {path}: the directory {existing} is not writable; choose a writable path")
+    if path.suffix.lower() == ".mp4":
+        check_mp4_codec()
+    return path
+
+
+def _writable(directory: Path) -> bool:
+    """os.access, and where it says yes, an unnamed temporary file: os.access says yes to root
+    on any directory, even where the file system refuses files (on Linux the file has no name,
+    so the directory's listing never changes)."""
+    if not os.access(directory, os.W_OK | os.X_OK):
+        return False
+    try:
+        with tempfile.TemporaryFile(dir=directory):
+            return True
+    except OSError:
+        return False
+
+
+def check_mp4_codec() -> str:
+    """The ffmpeg executable .mp4 files are written with; ValueError saying how to get one if there is none."""
+    fix = "pip install imageio-ffmpeg (it brings ffmpeg), or write a .gif"
+    try:
+        import imageio_ffmpeg
+    except ImportError as err:
+        raise ValueError(f"writing .mp4 needs the imageio-ffmpeg package, which cannot be imported ({err}): {fix}")
+    try:
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError as err:
+        raise ValueError(f"writing .mp4 needs ffmpeg and none was found ({err}): {fix}")
+    if not (os.path.isfile(exe) or shutil.which(exe)):
+        raise ValueError(f"writing .mp4 needs ffmpeg, but {exe} (IMAGEIO_FFMPEG_EXE) does not exist: "
+                         f"point IMAGEIO_FFMPEG_EXE at ffmpeg or unset it, or write a .gif")
+    return exe
+
+
 def write_frames(frames: list[np.ndarray], path: str | Path, fps: float) -> Path:
+    """Write `frames` to `path` (.mp4 or .gif) at `fps`: through a temporary file beside it,
+    renamed over `path` when complete, so a failed write leaves no broken video."""
     import imageio.v2 as imageio
 
-    path = Path(path)
+    path = check_video_path(path)
+    if not (fps > 0 and np.isfinite(fps)):
+        raise ValueError(f"fps must be a positive number, got {fps}")
+    if not frames:
+        raise ValueError(f"no frames to write to {path}: render at least one episode")
+    created = path.absolute().parent
+    while not created.parent.exists():
+        created = created.parent  # the outermost directory this write creates, removed again if it fails
+    created = None if created.exists() else created
     path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix.lower() == ".gif":
-        imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
-    else:
-        # macro_block_size=1 keeps odd sizes; yuv420p plays everywhere.
-        imageio.mimsave(path, frames, fps=fps, codec="libx264", macro_block_size=1, pixelformat="yuv420p")
+    partial = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.partial{path.suffix}")
+    try:
+        if path.suffix.lower() == ".gif":
+            # imageio's pillow writer takes the frame duration in milliseconds.
+            imageio.mimsave(partial, frames, duration=1000.0 / fps, loop=0)
+        else:
+            # macro_block_size=1 keeps odd sizes; yuv420p plays everywhere.
+            imageio.mimsave(partial, frames, fps=fps, codec="libx264", macro_block_size=1, pixelformat="yuv420p")
+        os.replace(partial, path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        if created is not None:
+            shutil.rmtree(created, ignore_errors=True)
+        raise
     return path
 
 
