@@ -179,3 +179,16 @@ def make_env(model: str = "two_link", mode: str = "torque", max_episode_steps: i
     if max_episode_steps is None:
         max_episode_steps = default_time_limit(load_arm(model, "kinematic").n_joints)
     return gym.make(GENERIC_ID, model=model, mode=mode, max_episode_steps=max_episode_steps, **kwargs)
+
+
+def make_vector_env(model: str = "two_link", mode: str = "torque", num_envs: int = 1,
+                    max_episode_steps: int | None = None, **kwargs) -> gym.vector.VectorEnv:
+    """`gym.make_vec` of our own vector env for any arm: `num_envs` arms in one call,
+    arm i seeded seed + i, with the tutorial's time limit unless `max_episode_steps` is given."""
+    from arm_mj.env.registration import register_envs
+
+    register_envs()
+    if max_episode_steps is None:
+        max_episode_steps = default_time_limit(load_arm(model, "kinematic").n_joints)
+    return gym.make_vec(GENERIC_ID, num_envs=num_envs, model=model, mode=mode,
+                        max_episode_steps=max_episode_steps, **kwargs)

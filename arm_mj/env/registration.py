@@ -21,6 +21,9 @@ def env_id(model: str, mode: str) -> str:
     return f"arm_mj/{arm}{name}-v0"
 
 
+VECTOR_ENTRY_POINT = "arm_mj.env.vector:ArmReachVectorEnv"
+"""what gym.make_vec(id, num_envs=N) builds by default; vectorization_mode="sync" or "async" still wraps single envs"""
+
 GENERIC_ID = "arm_mj/Arm-v0"
 """any arm: gym.make(GENERIC_ID, model="path/to/arm.xml", mode=..., max_episode_steps=...)"""
 
@@ -28,7 +31,7 @@ GENERIC_ID = "arm_mj/Arm-v0"
 def register_envs() -> None:
     """Register 'arm_mj/<Arm><Mode>-v0' for every bundled arm and mode, and the generic 'arm_mj/Arm-v0'."""
     if GENERIC_ID not in gym.registry:
-        gym.register(id=GENERIC_ID, entry_point="arm_mj.env.gym_env:ArmReachEnv")
+        gym.register(id=GENERIC_ID, entry_point="arm_mj.env.gym_env:ArmReachEnv", vector_entry_point=VECTOR_ENTRY_POINT)
     for arm_name, model in ARMS.items():
         n_joints = 2 if model == "two_link" else 3
         for mode_name, mode in MODE_NAMES.items():
@@ -37,6 +40,7 @@ def register_envs() -> None:
                 gym.register(
                     id=name,
                     entry_point="arm_mj.env.gym_env:ArmReachEnv",
+                    vector_entry_point=VECTOR_ENTRY_POINT,
                     max_episode_steps=default_time_limit(n_joints),
                     kwargs={"model": model, "mode": mode},
                 )

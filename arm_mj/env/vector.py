@@ -1,0 +1,505 @@
+"""A native Gymnasium vector env: N arms stepped in one call, giving the episodes
+of N `ArmReachEnv`s seeded seed + i.
+
+The dynamic modes step MuJoCo's `mujoco.batch.Batch` (one MjData per arm, on a
+thread pool that runs without the GIL), which is bit-identical to the single
+env's loop of mj_step2, mj_step(nstep - 1), mj_step1. Measured on the 2-core
+test machine, 3-link torque arm, arm-steps/s at N = 4 / 64 / 256: Batch with 2
+threads 14.3k / 18.3k / 21.7k; Batch with 1 thread 7.9k / 9.3k / 11.8k; a plain
+Python loop of those three calls per arm 6.9k / 9.6k / 12.0k; `mujoco.rollout`
+with 2 threads 8.4k / 16.8k / 20.4k, and it only records the sensors one
+substep behind, so it needs an extra substep per control step. The kinematic
+mode is numpy over all arms at once.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+import warnings
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from dm_control.rl import control
+from dm_control.utils import rewards
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from mujoco import batch as mj_batch
+
+from arm_mj.env.dm_environment import CONTROL_DT, build
+from arm_mj.env.models import FINGER_SITE, SENSOR_PREFIX, TARGET_BODY
+from arm_mj.env.physics import DivergenceWarning
+from arm_mj.env.registration import default_time_limit
+from arm_mj.env.task import MAX_JOINT_SPEED, TUTORIAL_GOAL
+
+_STAGE_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
+_STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
+_WARNING_NAMES = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
+
+
+def default_threads(num_envs: int) -> int:
+    """MuJoCo batch threads for `num_envs` arms: one per CPU this process may use, at most one per arm."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cpus, num_envs))
+
+
+class ArmReachVectorEnv(VectorEnv):
+    """N planar MuJoCo arms reaching goals, stepped together.
+
+    ## Description
+
+    The task of `arm_mj.env.gym_env.ArmReachEnv`, for `num_envs` arms of one
+    model and mode. Arm i's episodes are exactly those of a single env reset
+    with seed s + i after `reset(seed=s)`, then reset again after each episode
+    end: in the dynamic modes to float equality, in the kinematic mode (numpy
+    trigonometry instead of MuJoCo's kinematics) to ~1e-15.
+
+    ## Action Space
+
+    `Box(-1, 1, (num_envs, n), float32)`, each row as the single env's action;
+    out-of-range values are clipped, NaN or infinite values raise `ValueError`
+    naming the arms.
+
+    ## Observation Space
+
+    `Box(float64)` of shape (num_envs, 4n + 1 [+ n]), each row the single env's
+    observation (`single_observation_space`).
+
+    ## Rewards
+
+    As the single env, per arm: `reward="tutorial"`, -|goal - finger| / 2R plus
+    1 on the goal; `reward="tolerance"`, dm_control's tolerance of the distance.
+
+    ## Starting State
+
+    As the single env, drawn from each arm's own generator in the same order.
+    `reset(seed=s)` seeds arm i with s + i, `reset(seed=[s0, s1, ...])` each
+    arm with its own (None keeps an arm's generator). `options` as the single
+    env's (`goal`, `joint_angles`, the same for every arm reset), plus
+    `reset_mask`, a (num_envs,) bool array of the arms to reset.
+
+    ## Episode End
+
+    Autoreset in `AutoresetMode.SAME_STEP`: on the step an arm's episode ends,
+    its row of the observation and infos is already the first of its next
+    episode, and `infos["final_obs"]` / `infos["final_info"]` (masks
+    `_final_obs` / `_final_info`) hold the true last ones, as Gymnasium's
+    `SyncVectorEnv(autoreset_mode=SAME_STEP)`. Termination: the hold rule.
+    Truncation: `max_episode_steps` (default 100 per joint), or a diverged
+    simulation in the dynamic modes (`infos["diverged"]`, with a
+    `DivergenceWarning`).
+
+    ## Arguments
+
+    `num_envs`, `max_episode_steps`, `nthread` (threads of the dynamic modes'
+    MuJoCo batch, default min(CPUs, num_envs)), and the single env's
+    arguments: model, mode, goal_mode, goal, goal_speed, hold_steps, reward,
+    velocities, control_dt, physics_dt. `render_mode` must be None: the
+    vector env does not render (use the single env for frames).
+
+    ## Version History
+
+    - v0: first release.
+    """
+
+    metadata = {"render_modes": [], "render_fps": round(1 / CONTROL_DT), "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        model: str = "two_link",
+        mode: str = "torque",
+        *,
+        max_episode_steps: int | None = None,
+        goal_mode: str = "random",
+        goal=TUTORIAL_GOAL,
+        goal_speed: float = 0.05,
+        hold_steps: int = 50,
+        reward: str = "tutorial",
+        velocities: bool | None = None,
+        control_dt: float = CONTROL_DT,
+        physics_dt: float | None = None,
+        nthread: int | None = None,
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+        camera: str = "top",
+    ):
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode '{render_mode}' is not supported by the vector env: it does not render; "
+                f"make a single env with gym.make(..., render_mode='rgb_array') for frames"
+            )
+        if not isinstance(num_envs, numbers.Integral) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        physics, task = build(
+            model, mode, control_dt=control_dt, physics_dt=physics_dt, goal_mode=goal_mode, goal=goal,
+            goal_speed=goal_speed, hold_steps=hold_steps, reward=reward, velocities=velocities,
+        )
+        self.num_envs = N = int(num_envs)
+        self.task = task
+        """the single arm's task: its constants, and the goal draws of `sample_goal`"""
+        self.mode = mode
+        self.control_dt = control_dt
+        self.n_sub_steps = control.compute_n_steps(control_dt, physics.timestep())
+        n = self.n = task.n
+        limit = default_time_limit(n) if max_episode_steps is None else max_episode_steps
+        if not isinstance(limit, numbers.Integral) or limit < 1:
+            raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
+        self.max_episode_steps = int(limit)
+
+        low, high = task.observation_bounds()
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float64)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, N)
+        self.action_space = batch_space(self.single_action_space, N)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / control_dt}
+        self.render_mode = None
+
+        arm, m = physics.arm, physics.model.ptr
+        joints = [m.joint(name).id for name in arm.joint_names]
+        qpos_adr, dof_adr = m.jnt_qposadr[joints], m.jnt_dofadr[joints]
+        self._mocap = int(m.body_mocapid[m.body(TARGET_BODY).id])
+        first = m.sensor(f"{SENSOR_PREFIX}{arm.joint_names[1]}_anchor" if n > 1 else f"{SENSOR_PREFIX}finger")
+        start = int(m.sensor_adr[first.id])
+        self._sensed_cols = slice(start, start + 3 * (n + 1))
+        self._velocity_cols = slice(start + 3 * (n + 1), start + 3 * (n + 1) + n)
+        self._low, self._high = arm.joint_ranges[:, 0].copy(), arm.joint_ranges[:, 1].copy()
+        self._free = np.flatnonzero(np.isinf(self._high))  # unlimited joints, which wrap
+        ranges = arm.joint_ranges
+        self._ranges = np.where(np.isinf(ranges), np.sign(ranges) * np.pi, ranges)  # as ReachTask draws angles
+        self._base = physics.base.copy()
+        self._layout, self._base_offset = task._observation_layout(self._base)
+        self._moving = task.goal_mode == "moving"
+
+        self.nthread = 0
+        """threads of the dynamic modes' MuJoCo batch; 0 in the kinematic mode (numpy)"""
+        if mode == "kinematic":
+            # Planar FK from the model at qpos0: link k's vector, anchor k to anchor k + 1, turns
+            # with the sum of joint angles 0..k (kinematic.py's formula, for any link offsets).
+            ref = mujoco.MjData(m)
+            mujoco.mj_kinematics(m, ref)
+            if not np.allclose(ref.xaxis[joints], [0.0, 0.0, 1.0]):
+                raise ValueError(f"{arm.path}: the kinematic vector env needs every joint axis along world +z")
+            points = np.vstack([ref.xanchor[joints], ref.site_xpos[m.site(FINGER_SITE).id]])
+            self._origin = points[0, :2].copy()
+            self._links = np.diff(points[:, :2], axis=0)
+            self._heights = points[1:, 2].copy()
+            self._qpos0 = m.qpos0[qpos_adr].copy()
+            self._dt = control_dt * self.n_sub_steps  # as physics.py's kinematic step
+            self._angles = np.zeros((N, n))
+            self._rates = np.zeros((N, n))
+            self._target = np.tile(ref.mocap_pos[self._mocap], (N, 1))
+            self._time = np.zeros(N)
+        else:
+            threads = default_threads(N) if nthread is None else int(nthread)
+            # persistent: one MjData per arm, so each step continues from the last one's stages
+            # exactly as the single env's mj_step2 after mj_step1 does.
+            self._batch = mj_batch.Batch(m, N, nthread=threads, persistent=True)
+            self.nthread = self._batch.nthread
+            self._qpos = self._batch.bind("qpos")
+            self._qvel = self._batch.bind("qvel")
+            self._ctrl = self._batch.bind("ctrl")
+            self._mocap_pos = self._batch.bind("mocap_pos")
+            self._physics_time = self._batch.bind("time")
+            self._sensordata = self._batch.bind("sensordata")
+            self._warning_counts = self._batch.warning[:, :, 1]  # mjWarningStat: (lastinfo, number)
+            self._warnings_seen = np.zeros_like(self._warning_counts)
+            self._qpos_cols, self._qvel_cols = np.asarray(qpos_adr), np.asarray(dof_adr)
+        self._diverged = np.zeros(N, dtype=bool)
+        self._hold = np.zeros(N, dtype=np.int64)
+        self._steps = np.zeros(N, dtype=np.int64)
+        self._circle = np.zeros((N, 4))  # moving goal: radius, phase, angular speed, direction
+        self._rngs: list[np.random.Generator | None] = [None] * N
+        self._seeds: list[int | None] = [None] * N
+        self._obs = np.zeros((N, task.obs_size))
+        self._every_arm = np.ones(N, dtype=bool)
+        self._needs_reset = True
+
+    # --- seeding ----------------------------------------------------------------------------
+
+    @property
+    def np_random(self) -> tuple[np.random.Generator, ...]:
+        """Each arm's generator, as SyncVectorEnv gives its envs'."""
+        return tuple(self._rng(i) for i in range(self.num_envs))
+
+    @property
+    def np_random_seed(self) -> tuple[int, ...]:
+        """Each arm's seed; an arm never seeded gets a random one, as gym.Env does."""
+        for i in range(self.num_envs):
+            self._rng(i)
+        return tuple(self._seeds)
+
+    def _rng(self, i: int) -> np.random.Generator:
+        if self._rngs[i] is None:
+            self._rngs[i], self._seeds[i] = seeding.np_random()
+        return self._rngs[i]
+
+    # --- the Gymnasium API ------------------------------------------------------------------
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        N = self.num_envs
+        if seed is None:
+            seeds = [None] * N
+        elif isinstance(seed, numbers.Integral):
+            seeds = [int(seed) + i for i in range(N)]
+        else:
+            seeds = [None if s is None else int(s) for s in seed]
+            if len(seeds) != N:
+                raise ValueError(f"seed is a list of {len(seeds)} seeds: give one per arm, num_envs={N}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            ids = np.arange(N)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (N,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({N},) with a True value")
+            ids = np.flatnonzero(mask)
+        for i in ids:
+            if seeds[i] is not None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        obs, info = self._start_episodes(ids, options)
+        self._obs[ids] = obs
+        self._needs_reset = False
+        return self._obs.copy(), self._vector_info(info, None if mask is None else ids)
+
+    def step(self, actions):
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("Cannot call step() before reset()")
+        action = self._check_actions(actions)
+        if self.mode == "kinematic":
+            self._advance_kinematic(action)
+        else:
+            self._advance_dynamic(action)
+        sensed, velocity = self._sense()
+        if self._moving:
+            # After sensing, as ReachTask.after_step: the sensors show the goal one step late.
+            self._set_targets(self._moving_goals(self._current_time()))
+        obs, on_goal, distance = self._observe(sensed, velocity)
+        self._hold = np.where(on_goal, self._hold + 1, 0)
+        self._steps += 1
+        success = self._hold > self.task.hold_steps if not self._moving else ~self._every_arm
+        terms = self._reward_terms(distance, on_goal)
+        reward = sum(terms.values())  # as ReachTask.get_reward: 0 + each term, in order
+        diverged = self._diverged.copy()
+        terminated = success & ~diverged
+        truncated = diverged | (self._steps >= self.max_episode_steps)
+        info = self._info(distance, on_goal, self._hold.copy(), success, diverged, terms)
+        infos = self._vector_info(info)
+        done = terminated | truncated
+        if done.any():
+            ids = np.flatnonzero(done)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in ids:
+                final_obs[i] = obs[i].copy()
+            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+            infos["final_info"] = self._vector_info({key: value[ids] for key, value in info.items()}, ids)
+            infos["_final_info"] = done.copy()
+            obs[ids], first = self._start_episodes(ids, {})
+            for key, value in first.items():
+                infos[key][ids] = value
+        self._obs = obs
+        return obs.copy(), reward, terminated, truncated, infos
+
+    def render(self):
+        gym.logger.warn("the vector env does not render; make a single env with render_mode='rgb_array'")
+        return None
+
+    # --- episodes ---------------------------------------------------------------------------
+
+    def _start_episodes(self, ids: np.ndarray, options: dict) -> tuple[np.ndarray, dict]:
+        """Draw and place new episodes for arms `ids`; their first observations and infos."""
+        task = self.task
+        placed = {}
+        for key in ("joint_angles", "goal"):
+            if key in options:
+                placed[key] = np.asarray(options[key], dtype=float)
+                # MuJoCo's batch checks the state it is given, and would quietly replace a NaN pose by qpos0.
+                if not np.isfinite(placed[key]).all():
+                    raise ValueError(f"options['{key}'] = {options[key]} is not finite")
+        angles = np.empty((len(ids), self.n))
+        goals = np.empty((len(ids), 2))
+        for row, i in enumerate(ids):
+            rng = self._rng(i)
+            # The draws of ReachTask.initialize_episode, in its order, from arm i's generator.
+            angles[row] = rng.uniform(self._ranges[:, 0], self._ranges[:, 1])
+            if self._moving:
+                radius = rng.uniform(max(task.r_min, 0.3 * task.reach) + task.half_size, 0.9 * task.reach)
+                phase = rng.uniform(-np.pi, np.pi)
+                direction = 1.0 if rng.uniform() < 0.5 else -1.0
+                self._circle[i] = (radius, phase, task.goal_speed / radius, direction)
+            else:
+                task.random = rng
+                goals[row] = task.sample_goal()
+        if self._moving:
+            goals = self._moving_goals(np.zeros(len(ids)), ids)
+        if "joint_angles" in placed:
+            angles[:] = placed["joint_angles"]
+        if "goal" in placed:
+            goals[:] = placed["goal"]
+        if self.mode == "kinematic":
+            self._angles[ids] = angles
+            self._rates[ids] = 0.0
+            self._time[ids] = 0.0
+        else:
+            self._batch.reset(ids, stage=_STAGE_NONE)
+            self._qpos[np.ix_(ids, self._qpos_cols)] = angles
+            self._qvel[np.ix_(ids, self._qvel_cols)] = 0.0
+            if self.mode == "position":
+                self._ctrl[ids] = angles
+        self._set_targets(goals, ids)
+        if self.mode != "kinematic":
+            self._batch.forward(ids, stage=_STAGE_VEL)
+            self._warnings_seen[ids] = self._warning_counts[ids]
+        self._diverged[ids] = False
+        self._hold[ids] = 0
+        self._steps[ids] = 0
+        obs, on_goal, distance = self._observe(*self._sense(ids))
+        zeros = np.zeros(len(ids), dtype=bool)
+        info = self._info(distance, on_goal, np.zeros(len(ids), dtype=np.int64), zeros, zeros.copy(),
+                          self._reward_terms(distance, on_goal))
+        return obs, info
+
+    def _moving_goals(self, t: np.ndarray, ids=slice(None)) -> np.ndarray:
+        radius, phase, omega, direction = self._circle[ids].T
+        angle = phase + direction * omega * t
+        return radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+
+    def _set_targets(self, goals: np.ndarray, ids=slice(None)) -> None:
+        if self.mode == "kinematic":
+            self._target[ids, :2] = goals + self._base
+        else:
+            self._mocap_pos[ids, self._mocap, :2] = goals + self._base
+
+    def _current_time(self) -> np.ndarray:
+        return self._time if self.mode == "kinematic" else self._physics_time
+
+    # --- one control step -------------------------------------------------------------------
+
+    def _check_actions(self, actions) -> np.ndarray:
+        action = np.asarray(actions, dtype=float)
+        if action.shape != (self.num_envs, self.n):
+            raise ValueError(
+                f"actions have shape {action.shape}, expected ({self.num_envs}, {self.n}): one row per arm"
+            )
+        finite = np.isfinite(action)
+        if not finite.all():
+            bad = np.flatnonzero(~finite.all(axis=1)).tolist()
+            raise ValueError(
+                f"the actions of arm(s) {bad} contain NaN or infinity: the agent produced an invalid "
+                f"command; check its network outputs (actions must be finite, in [-1, 1])"
+            )
+        return np.minimum(np.maximum(action, -1.0), 1.0)
+
+    def _advance_kinematic(self, action: np.ndarray) -> None:
+        # physics.py's _step_kinematic, over all arms.
+        previous = self._angles
+        angles = previous + action * self._dt
+        np.maximum(angles, self._low, out=angles)
+        np.minimum(angles, self._high, out=angles)
+        self._rates = (angles - previous) / self._dt
+        if len(self._free):
+            angles[:, self._free] = np.mod(angles[:, self._free] + np.pi, 2 * np.pi) - np.pi
+        self._angles = angles
+        self._time += self._dt
+
+    def _advance_dynamic(self, action: np.ndarray) -> None:
+        # physics.py's set_action, over all arms.
+        if self.mode == "position":
+            setpoint = self._ctrl + action * self.control_dt
+            np.maximum(setpoint, self._low, out=setpoint)
+            np.minimum(setpoint, self._high, out=self._ctrl)
+        else:
+            self._ctrl[:] = action
+        self._batch.step(nstep=self.n_sub_steps, stage=_STAGE_VEL)
+        new = self._warning_counts > self._warnings_seen
+        if new.any():
+            self._warnings_seen[:] = self._warning_counts
+            arms = np.flatnonzero(new.any(axis=1))
+            self._diverged[arms] = True
+            names = sorted({_WARNING_NAMES[w] for w in np.flatnonzero(new.any(axis=0))})
+            # MuJoCo has already reset those arms to qpos0, so their observations stay finite.
+            warnings.warn(
+                f"simulation diverged in arm(s) {arms.tolist()} ({', '.join(names)}), their episodes end; "
+                f"if this repeats, lower physics_dt or the actuator gains",
+                DivergenceWarning,
+                stacklevel=3,
+            )
+
+    def _sense(self, ids=None) -> tuple[np.ndarray, np.ndarray]:
+        """(sensed positions (m, 3(n+1)), joint velocities (m, n)), as ArmPhysics' sensor slices."""
+        if self.mode != "kinematic":
+            data = self._sensordata if ids is None else self._sensordata[ids]
+            return data[:, self._sensed_cols].copy(), data[:, self._velocity_cols].copy()
+        angles = self._angles if ids is None else self._angles[ids]
+        target = self._target if ids is None else self._target[ids]
+        absolute = (angles - self._qpos0).cumsum(axis=1)
+        cos, sin = np.cos(absolute), np.sin(absolute)
+        vx, vy = self._links[:, 0], self._links[:, 1]
+        n = self.n
+        sensed = np.empty((len(angles), 3 * (n + 1)))
+        sensed[:, 0 : 3 * n : 3] = self._origin[0] + (cos * vx - sin * vy).cumsum(axis=1)
+        sensed[:, 1 : 3 * n : 3] = self._origin[1] + (sin * vx + cos * vy).cumsum(axis=1)
+        sensed[:, 2 : 3 * n : 3] = self._heights
+        sensed[:, 3 * n :] = target
+        return sensed, self._rates if ids is None else self._rates[ids]
+
+    # --- the task's maths, over arms --------------------------------------------------------
+
+    def _observe(self, sensed: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Observations, on-goal flags and distances: ReachTask.flat_observation / on_goal / distance."""
+        task, n = self.task, self.n
+        dx = sensed[:, 3 * n] - sensed[:, 3 * (n - 1)]
+        dy = sensed[:, 3 * n + 1] - sensed[:, 3 * (n - 1) + 1]
+        on_goal = (np.abs(dx) < task.half_size) & (np.abs(dy) < task.half_size)
+        obs = np.empty((len(sensed), task.obs_size))
+        if self.mode == "kinematic":
+            # Already ~1e-16 off MuJoCo's kinematics, so the fastest forms: one gemm, np.hypot.
+            obs[:, : 4 * n] = sensed @ self._layout.T
+            distance = np.hypot(dx, dy)
+        else:
+            # Exact forms: one gemv per arm as the single env's matmul (a gemm rounds differently),
+            # and math.hypot itself (np.hypot differs from it by an ulp in ~0.6% of pairs).
+            obs[:, : 4 * n] = np.matmul(self._layout, sensed[:, :, None])[:, :, 0]
+            distance = np.fromiter(map(math.hypot, dx.tolist(), dy.tolist()), dtype=float, count=len(dx))
+        if self._base_offset is not None:
+            obs[:, : 2 * n] += self._base_offset
+        obs[:, 4 * n] = on_goal
+        if task.velocities:
+            obs[:, 4 * n + 1 :] = np.minimum(np.maximum(velocity, -MAX_JOINT_SPEED), MAX_JOINT_SPEED)
+        return obs, on_goal, distance
+
+    def _reward_terms(self, distance: np.ndarray, on_goal: np.ndarray) -> dict[str, np.ndarray]:
+        task = self.task
+        if task.reward_type == "tolerance":
+            value = rewards.tolerance(distance, bounds=(0.0, task.half_size), margin=task.reach)
+            return {"reward_tolerance": np.asarray(value, dtype=float)}
+        return {"reward_distance": -distance / (2 * task.reach), "reward_on_goal": on_goal.astype(float)}
+
+    def _info(self, distance, on_goal, hold, success, diverged, terms) -> dict[str, np.ndarray]:
+        """ReachTask.info, one array per key."""
+        info = {"distance": distance, "on_goal": on_goal, "hold": hold, "is_success": success,
+                "diverged": diverged, **terms}
+        if self._moving:
+            info["tracking_error"] = distance.copy()
+        return info
+
+    def _vector_info(self, info: dict[str, np.ndarray], ids: np.ndarray | None = None) -> dict:
+        """Gymnasium's vector infos: each key's values over all arms, and its `_key` mask;
+        with `ids`, only those arms' values (zeros elsewhere), as SyncVectorEnv's _add_info."""
+        out = {}
+        for key, value in info.items():
+            if ids is None:
+                out[key], out[f"_{key}"] = value, self._every_arm.copy()
+            else:
+                array = np.zeros(self.num_envs, dtype=value.dtype)
+                array[ids] = value
+                mask = np.zeros(self.num_envs, dtype=bool)
+                mask[ids] = True
+                out[key], out[f"_{key}"] = array, mask
+        return out
