@@ -57,6 +57,21 @@ class ReplayBuffer:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
+    def add_batch(self, obs, actions, rewards, next_obs, terminated, truncated) -> None:
+        """Add one transition per env of a batch, in env order (as `add` called for each)."""
+        n = len(rewards)
+        if n > self.capacity:
+            raise ValueError(f"a batch of {n} transitions does not fit a buffer of {self.capacity}")
+        idx = (self.pos + np.arange(n)) % self.capacity
+        self.obs[idx] = obs
+        self.actions[idx] = actions
+        self.rewards[idx] = rewards
+        self.next_obs[idx] = next_obs
+        self.terminated[idx] = terminated
+        self.truncated[idx] = truncated
+        self.pos = int((self.pos + n) % self.capacity)
+        self.size = min(self.size + n, self.capacity)
+
     def sample(self, batch_size: int) -> ReplayBatch:
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")

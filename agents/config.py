@@ -47,8 +47,9 @@ class DDPGConfig:
     """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's random_eps"""
     ou_theta: float = 0.15
     """mean-reversion rate of the Ornstein-Uhlenbeck noise"""
-    updates_per_step: int = 1
-    """gradient updates per env step once learning has started"""
+    updates_per_step: float = 1
+    """gradient updates per environment transition once learning has started (with a batch of
+    envs, a fraction: e.g. 0.25 with 16 envs is 4 updates per batched step)"""
     policy_delay: int = 1
     """update actor and targets once every this many critic updates"""
     norm: str = "none"
@@ -63,6 +64,8 @@ class DDPGConfig:
     """max gradient norm for actor and critic (0 = off)"""
     action_l2: float = 0.0
     """weight of mean((action / half range)^2) added to the actor loss (0 = off), as in HER's action_l2"""
+    bf16: bool = False
+    """bf16 autocast of the networks' matrix products (CPU AMX, GPU tensor cores); weights, optimiser state and TD target stay fp32"""
 
     def __post_init__(self):
         # JSON/argparse round trips turn tuples into lists; keep one canonical type.
@@ -122,11 +125,11 @@ _RANGES = {
     "tau": (0.0, 1.0, "a smoothing rate in [0, 1]"),
     "random_eps": (0.0, 1.0, "a probability in [0, 1]"),
 }
-_POSITIVE = ("actor_lr", "critic_lr", "batch_size", "buffer_size", "updates_per_step", "policy_delay")
-_NON_NEGATIVE = ("learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
+_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay")
+_NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
                  "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "updates_per_step", "policy_delay")
+             "policy_delay")
 
 
 def _check(cfg: DDPGConfig) -> None:

@@ -62,6 +62,28 @@ class DDPG:
     def random_action(self) -> np.ndarray:
         return self.rng.uniform(self.action_low, self.action_high).astype(np.float32)
 
+    def random_actions(self, n: int) -> np.ndarray:
+        """(n, act_dim) uniform actions, one row per env of a batch."""
+        return self.rng.uniform(self.action_low, self.action_high, size=(n, self.act_dim)).astype(np.float32)
+
+    @torch.no_grad()
+    def act_batch(self, obs: np.ndarray, explore: bool) -> np.ndarray:
+        """(n, act_dim) actions for (n, obs_dim) observations: one actor forward for a batch of envs."""
+        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
+        was_training = self.actor.training
+        self.actor.eval()
+        action = self.actor(self._norm(obs_t)).cpu().numpy()
+        self.actor.train(was_training)
+        if explore:
+            n = action.shape[0]
+            half_range = (self.action_high - self.action_low) / 2.0
+            action = action + self.noise.batch(n) * half_range
+            eps = self.config.random_eps
+            if eps > 0:
+                uniform = self.rng.random(n) < eps
+                action[uniform] = self.random_actions(int(uniform.sum()))
+        return np.clip(action, self.action_low, self.action_high).astype(np.float32)
+
     @torch.no_grad()
     def act(self, obs, explore: bool) -> np.ndarray:
         obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
@@ -80,14 +102,20 @@ class DDPG:
                 return self.random_action()
         return np.clip(action, self.action_low, self.action_high).astype(np.float32)
 
-    def reset_noise(self) -> None:
-        """Call at the start of every episode (matters for OU noise)."""
-        self.noise.reset()
+    def reset_noise(self, envs: np.ndarray | None = None) -> None:
+        """Call at the start of every episode (matters for OU noise); `envs`: the rows of
+        a batch whose episodes start (None: all)."""
+        self.noise.reset(envs)
 
     # --------------------------------------------------------------- learning
     def _to_tensors(self, batch: ReplayBatch) -> ReplayBatch:
         # as_tensor is a no-op for tensors already on the device.
         return ReplayBatch(*(torch.as_tensor(v, device=self.device).float() for v in batch))
+
+    def _autocast(self):
+        """bf16 matrix products where the config asks (the CPU's AMX units, a GPU's tensor
+        cores); weights, optimiser state, losses and the TD target stay fp32."""
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
 
     def _norm(self, obs: torch.Tensor) -> torch.Tensor:
         return self.obs_norm(obs) if self.config.obs_norm else obs
@@ -101,7 +129,8 @@ class DDPG:
         """
         b = self._to_tensors(batch)
         next_obs = self._norm(b.next_obs)
-        next_q = self.critic_target(next_obs, self.actor_target(next_obs)).view(-1)
+        with self._autocast():
+            next_q = self.critic_target(next_obs, self.actor_target(next_obs)).view(-1).float()
         not_done = 1.0 - b.terminated.view(-1)
         if self.config.bootstrap_terminations:
             not_done = torch.ones_like(not_done)
@@ -115,7 +144,8 @@ class DDPG:
 
         target = self.td_target(b)
         obs = self._norm(b.obs)
-        q = self.critic(obs, b.actions).view(-1)
+        with self._autocast():
+            q = self.critic(obs, b.actions).view(-1).float()
         critic_loss = F.mse_loss(q, target)
         self.critic_optim.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -127,8 +157,11 @@ class DDPG:
             if cfg.actor_lr_final is not None:
                 for group in self.actor_optim.param_groups:
                     group["lr"] = self.actor_lr()
-            action = self.actor(obs)
-            actor_loss = -self.critic(obs, action).mean()
+            with self._autocast():
+                action = self.actor(obs)
+                actor_q = self.critic(obs, action).float()
+            actor_loss = -actor_q.mean()
+            action = action.float()
             if cfg.action_l2 > 0:
                 # Pulls the policy towards zero where the critic is flat, so an arm
                 # whose zero action means "stay" stops chattering on the goal.

@@ -35,13 +35,22 @@ class ActionNoise(abc.ABC):
     def step(self) -> None:
         self.calls += 1
 
-    def reset(self) -> None:
-        pass
+    def reset(self, envs: np.ndarray | None = None) -> None:
+        """A new episode starts (for a batch: in the rows `envs`, None for all)."""
 
     def __call__(self) -> np.ndarray:
         sample = self._sample(self.sigma)
         self.step()
         return sample.astype(np.float32)
+
+    def batch(self, n: int) -> np.ndarray:
+        """(n, size): one sample for each env of a batch; sigma decays per transition."""
+        sample = self._sample_batch(self.sigma, n)
+        self.calls += n
+        return sample.astype(np.float32)
+
+    def _sample_batch(self, sigma: float, n: int) -> np.ndarray:
+        return sigma * self.rng.standard_normal((n, self.size))
 
     @abc.abstractmethod
     def _sample(self, sigma: float) -> np.ndarray:
@@ -68,10 +77,22 @@ class OrnsteinUhlenbeckNoise(ActionNoise):
         super().__init__(size, sigma, seed, decay_steps, sigma_final)
         self.theta, self.dt = float(theta), float(dt)
         self.state = np.zeros(self.size)
+        self.batch_state: np.ndarray | None = None
 
-    def reset(self) -> None:
+    def reset(self, envs: np.ndarray | None = None) -> None:
         # A new episode must not inherit the previous episode's drift.
         self.state = np.zeros(self.size)
+        if envs is None:
+            self.batch_state = None
+        elif self.batch_state is not None:
+            self.batch_state[envs] = 0.0
+
+    def _sample_batch(self, sigma, n):
+        if self.batch_state is None or self.batch_state.shape[0] != n:
+            self.batch_state = np.zeros((n, self.size))
+        self.batch_state = (self.batch_state - self.theta * self.batch_state * self.dt
+                            + sigma * np.sqrt(self.dt) * self.rng.standard_normal((n, self.size)))
+        return self.batch_state.copy()
 
     def _sample(self, sigma):
         self.state = (self.state - self.theta * self.state * self.dt
@@ -79,11 +100,14 @@ class OrnsteinUhlenbeckNoise(ActionNoise):
         return self.state.copy()
 
     def state_dict(self) -> dict:
-        return {**super().state_dict(), "ou_state": self.state.tolist()}
+        batch = None if self.batch_state is None else self.batch_state.tolist()
+        return {**super().state_dict(), "ou_state": self.state.tolist(), "ou_batch_state": batch}
 
     def load_state_dict(self, state: dict) -> None:
         super().load_state_dict(state)
         self.state = np.asarray(state["ou_state"], dtype=np.float64)
+        batch = state.get("ou_batch_state")
+        self.batch_state = None if batch is None else np.asarray(batch, dtype=np.float64)
 
 
 class ZeroNoise(ActionNoise):
@@ -94,6 +118,9 @@ class ZeroNoise(ActionNoise):
 
     def _sample(self, sigma):
         return np.zeros(self.size)
+
+    def _sample_batch(self, sigma, n):
+        return np.zeros((n, self.size))
 
 
 def make_noise(config, size: int, seed=None) -> ActionNoise:

@@ -20,7 +20,7 @@ def _goal_on_finger(env):
     env.physics.set_target(env.physics.finger())
 
 
-def test_observation_layout_is_the_seeds(arm_mode):
+def test_observation_layout_is_the_tutorials(arm_mode):
     model, mode = arm_mode
     env = _env(model, mode)
     physics, task = env.physics, env.task

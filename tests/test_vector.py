@@ -6,9 +6,11 @@ gym.Env), so the checks it makes for single envs are made here by hand, with its
 own data_equivalence and data_shares_objects.
 """
 
+import io
 import warnings
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import data_equivalence
@@ -348,3 +350,103 @@ def test_rendering_is_refused_clearly():
         gym.make_vec("arm_mj/TwoLinkTorque-v0", num_envs=2, render_mode="rgb_array")
     with pytest.raises(gym.error.ResetNeeded):
         gym.make_vec("arm_mj/TwoLinkTorque-v0", num_envs=2).step(np.zeros((2, 2)))
+
+
+PLAIN = (dict, list, int, float, str, bool, type(None))
+
+
+def assert_plain(value, where="state"):
+    """Only plain Python in the state: what torch.load(weights_only=True) and JSON take."""
+    assert isinstance(value, PLAIN), f"{where}: {type(value)}"
+    if isinstance(value, dict):
+        for key, item in value.items():
+            assert isinstance(key, str), f"{where}: key {key!r}"
+            assert_plain(item, f"{where}[{key!r}]")
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            assert_plain(item, f"{where}[{i}]")
+
+
+def through_torch(state):
+    torch = pytest.importorskip("torch")
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    buffer.seek(0)
+    return torch.load(buffer, weights_only=True)
+
+
+def check_resume(model, mode, save_at=17, steps=40, **kwargs):
+    """Save at step `save_at`, resume a fresh env from it, and compare every later step exactly."""
+    make = lambda: ArmReachVectorEnv(3, model, mode, max_episode_steps=15, **kwargs)  # noqa: E731
+    env = make()
+    env.reset(seed=11)
+    actions = np.random.default_rng(5).uniform(-1.5, 1.5, (steps, 3, env.n)).astype(np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DivergenceWarning)
+        for t in range(save_at):
+            env.step(actions[t])
+        saved = env.state_dict()
+        expected = [env.step(a) for a in actions[save_at:]]
+    assert_plain(saved)
+    loaded = through_torch(saved)
+    assert loaded == saved
+    if mode != "kinematic":  # the rows are mj_getState's integration state
+        data, row = mujoco.MjData(env._batch.model), np.empty(env._batch.nstate)
+        for i in range(3):
+            env._batch.get_data(i, data)
+            mujoco.mj_getState(env._batch.model, data, row, mujoco.mjtState.mjSTATE_INTEGRATION)
+            np.testing.assert_array_equal(row, env._batch.state[i])
+    resumed = make()
+    resumed.reset(seed=123)  # discarded, as the training loop's first reset is
+    resumed.load_state_dict(loaded)
+    assert resumed.state_dict() == saved
+    assert resumed.np_random_seed == (11, 12, 13)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DivergenceWarning)
+        got = [resumed.step(a) for a in actions[save_at:]]
+    for t, (a, b) in enumerate(zip(got, expected)):
+        assert_same(a, b, 0.0, f"step {save_at + t + 1}")
+    ends = sum(int((out[2] | out[3]).sum()) for out in expected)
+    assert ends >= 3 and any("final_obs" in out[4] for out in expected)  # episodes ended after the save
+    return expected
+
+
+def test_state_dict_resumes_bit_for_bit(arm_mode):
+    check_resume(*arm_mode, hold_steps=1)
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "position", "torque"])
+def test_state_dict_resumes_a_moving_goal_bit_for_bit(mode):
+    check_resume("two_link", mode, goal_mode="moving")
+
+
+def test_state_dict_before_any_reset_needs_a_reset_after_loading():
+    env = ArmReachVectorEnv(2, "two_link", "torque")
+    state = env.state_dict()
+    assert state["needs_reset"] and state["seeds"] == [None, None]
+    other = ArmReachVectorEnv(2, "two_link", "torque")
+    other.reset(seed=0)
+    other.load_state_dict(through_torch(state))
+    with pytest.raises(gym.error.ResetNeeded):
+        other.step(np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("other, message", [
+    (dict(num_envs=4), r"num_envs=3.*num_envs=4"),
+    (dict(mode="position"), r"mode='torque'.*mode='position'"),
+    (dict(model="three_link"), r"model='two_link'.*model='three_link'"),
+    (dict(velocities=False), r"obs_size=11.*obs_size=9"),
+    (dict(goal_mode="moving"), r"goal_mode='random'.*goal_mode='moving'"),
+])
+def test_load_state_dict_refuses_another_configuration(other, message):
+    env = ArmReachVectorEnv(3, "two_link", "torque")
+    env.reset(seed=0)
+    state = env.state_dict()
+    target = ArmReachVectorEnv(**{"num_envs": 3, "model": "two_link", "mode": "torque", **other})
+    target.reset(seed=0)
+    before = target.state_dict()
+    with pytest.raises(ValueError, match=message):
+        target.load_state_dict(state)
+    assert target.state_dict() == before  # untouched
+    with pytest.raises(ValueError, match="state_dict"):
+        env.load_state_dict({"hold": []})

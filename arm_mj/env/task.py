@@ -118,7 +118,7 @@ class ReachTask(base.Task):
                 )
         self._ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
         self.obs_size = 4 * self.n + 1 + (self.n if self.velocities else 0)
-        self._layout, self._base_offset = self._observation_layout(np.zeros(2))
+        self._layout, self._base_offset = self.observation_layout(np.zeros(2))
         self._action = np.empty(self.n)
         self._circle = (0.0, 0.0, 0.0, 1.0)  # moving goal: radius, phase, angular speed, direction
         self.restart_count()
@@ -137,7 +137,7 @@ class ReachTask(base.Task):
 
     def initialize_episode(self, physics: ArmPhysics) -> None:
         physics.start_episode()
-        self._layout, self._base_offset = self._observation_layout(physics.base)
+        self._layout, self._base_offset = self.observation_layout(physics.base)
         physics.set_joint_angles(self.random.uniform(self._ranges[:, 0], self._ranges[:, 1]))
         physics.set_target(self._sample_goal(physics))
         self.restart_count()
@@ -219,7 +219,7 @@ class ReachTask(base.Task):
         dx, dy = self.finger_to_goal(physics)
         return math.hypot(dx, dy), abs(dx) < self.half_size and abs(dy) < self.half_size
 
-    def _observation_layout(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    def observation_layout(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values."""
         n, R = self.n, self.reach
         layout = np.zeros((4 * n, 3 * (n + 1)))

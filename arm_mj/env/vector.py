@@ -14,6 +14,7 @@ mode is numpy over all arms at once.
 
 from __future__ import annotations
 
+import copy
 import math
 import numbers
 import os
@@ -172,8 +173,11 @@ class ArmReachVectorEnv(VectorEnv):
         self._free = np.flatnonzero(np.isinf(self._high))  # unlimited joints, which wrap
         ranges = arm.joint_ranges
         self._ranges = np.where(np.isinf(ranges), np.sign(ranges) * np.pi, ranges)  # as ReachTask draws angles
+        self._arm = arm
+        self._fingerprint: str | None = None  # the compiled model's, on the first checkpoint
+        self._target_body = int(m.body(TARGET_BODY).id)
         self._base = physics.base.copy()
-        self._layout, self._base_offset = task._observation_layout(self._base)
+        self._layout, self._base_offset = task.observation_layout(self._base)
         self._moving = task.goal_mode == "moving"
 
         self.nthread = 0
@@ -309,6 +313,113 @@ class ArmReachVectorEnv(VectorEnv):
     def render(self):
         gym.logger.warn("the vector env does not render; make a single env with render_mode='rgb_array'")
         return None
+
+    # --- checkpoints ------------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        """Everything that decides this env's future, as plain Python: `torch.save` with
+        `torch.load(weights_only=True)`, or JSON, carries it. `load_state_dict` on an env
+        built with the same arguments then continues bit for bit as this one would.
+
+        Holds the configuration it belongs to, each arm's MuJoCo state (its
+        mjSTATE_INTEGRATION row: time, qpos, qvel, act, warm start, ctrl, applied
+        forces, mocap, ...) with its warning counters and the target position its
+        last computed stages saw, or the kinematic mode's joint angles, rates,
+        targets and times; the hold counters, step counts, moving-goal circles,
+        divergence flags, last observations, whether a reset is needed, and each
+        arm's generator state and seed.
+        """
+        if self.mode == "kinematic":
+            physics = {"angles": self._angles.tolist(), "rates": self._rates.tolist(),
+                       "target": self._target.tolist(), "time": self._time.tolist()}
+        else:
+            # In a persistent batch each arm's next step continues from the stages its last call
+            # computed; in the moving-goal mode those saw the target before after-step moved it.
+            data = mujoco.MjData(self._batch.model)
+            staged = []
+            for i in range(self.num_envs):
+                self._batch.get_data(i, data)
+                staged.append(data.xpos[self._target_body].tolist())
+            physics = {"spec": int(mujoco.mjtState.mjSTATE_INTEGRATION), "state": self._batch.state.tolist(),
+                       "warnings": self._batch.warning.tolist(), "warnings_seen": self._warnings_seen.tolist(),
+                       "staged_target": staged}
+        return {
+            "format": 1,
+            "config": self._config(),
+            "physics": physics,
+            "hold": self._hold.tolist(),
+            "steps": self._steps.tolist(),
+            "circle": self._circle.tolist(),
+            "diverged": self._diverged.tolist(),
+            "obs": self._obs.tolist(),
+            "needs_reset": bool(self._needs_reset),
+            "rng_states": [None if rng is None else _plain(copy.deepcopy(rng.bit_generator.state))
+                           for rng in self._rngs],
+            "seeds": [None if seed is None else int(seed) for seed in self._seeds],
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a `state_dict()` of an env of this configuration (num_envs, model, mode,
+        goal mode, observation size); a state of another raises ValueError naming both."""
+        if not isinstance(state, dict) or state.get("format") != 1 or "config" not in state:
+            raise ValueError("not an ArmReachVectorEnv state_dict (format 1): pass what state_dict() returned")
+        ours, theirs = self._config(), state["config"]
+        if theirs != ours:
+            keys = [k for k in ours if theirs.get(k) != ours[k]] + [k for k in theirs if k not in ours]
+            show = lambda config: ", ".join(f"{k}={config.get(k)!r}" for k in keys)  # noqa: E731
+            raise ValueError(
+                f"the state is of another vector env configuration: the state has {show(theirs)}, this env "
+                f"{show(ours)}; build the env with the arguments of the run that saved it"
+            )
+        N, physics = self.num_envs, state["physics"]
+
+        def array(value, shape, dtype=float):
+            out = np.array(value, dtype=dtype)
+            if out.shape != shape:
+                raise ValueError(f"state_dict entry of shape {out.shape}, expected {shape}")
+            return out
+
+        hold, steps = array(state["hold"], (N,), np.int64), array(state["steps"], (N,), np.int64)
+        circle, diverged = array(state["circle"], (N, 4)), array(state["diverged"], (N,), bool)
+        obs = array(state["obs"], self._obs.shape)
+        if len(state["rng_states"]) != N or len(state["seeds"]) != N:
+            raise ValueError(f"state_dict has {len(state['rng_states'])} generators, expected {N}")
+        rngs = [None if s is None else _generator(s) for s in state["rng_states"]]
+        if self.mode == "kinematic":
+            n = self.n
+            angles, rates = array(physics["angles"], (N, n)), array(physics["rates"], (N, n))
+            target, time = array(physics["target"], (N, 3)), array(physics["time"], (N,))
+            self._angles, self._rates, self._target, self._time = angles, rates, target, time
+        else:
+            batch = self._batch
+            if physics["spec"] != int(mujoco.mjtState.mjSTATE_INTEGRATION):
+                raise ValueError(f"state_dict holds MuJoCo state spec {physics['spec']}, expected "
+                                 f"mjSTATE_INTEGRATION ({int(mujoco.mjtState.mjSTATE_INTEGRATION)})")
+            rows = array(physics["state"], batch.state.shape)
+            warning = array(physics["warnings"], batch.warning.shape, batch.warning.dtype)
+            seen = array(physics["warnings_seen"], self._warnings_seen.shape, self._warnings_seen.dtype)
+            staged = array(physics["staged_target"], (N, 3))
+            # Recompute the stages each arm's next step continues from, as its last call left them:
+            # with the target those saw, then the target the state holds.
+            batch.state[:] = rows
+            self._mocap_pos[:, self._mocap] = staged
+            batch.forward(stage=_STAGE_VEL)
+            batch.state[:] = rows
+            batch.warning[:] = warning
+            self._warnings_seen[:] = seen
+        self._hold, self._steps, self._circle, self._diverged = hold, steps, circle, diverged
+        self._obs = obs
+        self._needs_reset = bool(state["needs_reset"])
+        self._rngs = rngs
+        self._seeds = [None if seed is None else int(seed) for seed in state["seeds"]]
+
+    def _config(self) -> dict:
+        """What a state_dict must have been saved under to be loaded here."""
+        if self._fingerprint is None:
+            self._fingerprint = self._arm.fingerprint()
+        return {"num_envs": self.num_envs, "model": self._arm.name, "mode": self.mode,
+                "model_fingerprint": self._fingerprint, "goal_mode": self.task.goal_mode,
+                "obs_size": int(self.task.obs_size)}
 
     # --- episodes ---------------------------------------------------------------------------
 
@@ -503,3 +614,28 @@ class ArmReachVectorEnv(VectorEnv):
                 mask[ids] = True
                 out[key], out[f"_{key}"] = array, mask
         return out
+
+
+_BIT_GENERATORS = {name: getattr(np.random, name) for name in ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")}
+
+
+def _plain(value):
+    """A bit generator's state as plain Python: its arrays as lists."""
+    if isinstance(value, dict):
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _generator(state: dict) -> np.random.Generator:
+    """A numpy Generator in the bit generator state `state` (as `_plain` gives it)."""
+    name = state.get("bit_generator") if isinstance(state, dict) else None
+    if name not in _BIT_GENERATORS:
+        raise ValueError(f"state_dict holds a generator state of bit generator {name!r}: expected one of "
+                         f"{', '.join(_BIT_GENERATORS)}")
+    bit_generator = _BIT_GENERATORS[name]()
+    bit_generator.state = copy.deepcopy(state)
+    return np.random.Generator(bit_generator)

@@ -64,6 +64,8 @@ class TrainConfig:
     """the hold rule: terminate after hold_steps + 1 consecutive on-goal steps"""
     control_dt: float = 0.1
     """seconds per action"""
+    num_envs: int = 1
+    """arms stepped together (a vector env), each step one batched actor forward; 1: a single env"""
     device: str | None = None
     """torch device (None: cuda when available, else cpu)"""
     video: bool = False
@@ -78,7 +80,7 @@ class TrainConfig:
         if self.goal_mode not in GOAL_MODES:
             raise ValueError(f"goal_mode must be one of {', '.join(GOAL_MODES)}, got {self.goal_mode!r}")
         for name, low in (("total_steps", 1), ("seed", 0), ("eval_every", 1), ("eval_episodes", 1),
-                          ("checkpoint_every", 1), ("hold_steps", 0)):
+                          ("checkpoint_every", 1), ("hold_steps", 0), ("num_envs", 1)):
             value = getattr(self, name)
             if value is None and name in ("total_steps", "eval_every"):
                 continue

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Callable, Protocol
 
+import gymnasium as gym
 import numpy as np
 
 from agents import DDPG, DDPGConfig, ReplayBuffer
@@ -118,6 +119,65 @@ class Collector:
         return finished
 
 
+class VectorCollector:
+    """Steps a Gymnasium vector env of N envs (autoreset in the same step) and stores
+    N transitions per step, with one batched actor forward for all of them.
+
+    The next observation stored for an episode that ended is the true final one
+    (`infos["final_obs"]`), so a truncated episode bootstraps from where it stopped.
+    """
+
+    def __init__(self, envs, agent: DDPG, buffer: ReplayBuffer, seed: int | None):
+        self.envs, self.agent, self.buffer = envs, agent, buffer
+        self.num_envs = envs.num_envs
+        self.obs, _ = envs.reset(seed=seed)
+        agent.reset_noise()
+        self.returns = np.zeros(self.num_envs)
+        self.lengths = np.zeros(self.num_envs, dtype=int)
+
+    @property
+    def between_episodes(self) -> bool:
+        """Episodes are always under way in some env: the checkpoint holds the envs' state instead."""
+        return True
+
+    def state_dict(self) -> dict:
+        return {"envs": self.envs.state_dict(), "obs": self.obs.tolist(), "returns": self.returns.tolist(),
+                "lengths": self.lengths.tolist()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.envs.load_state_dict(state["envs"])
+        self.obs = np.asarray(state["obs"], dtype=self.obs.dtype)
+        self.returns = np.asarray(state["returns"], dtype=float)
+        self.lengths = np.asarray(state["lengths"], dtype=int)
+
+    def collect(self, random_actions: bool) -> list[tuple[int, float, dict]]:
+        agent = self.agent
+        n = self.num_envs
+        actions = agent.random_actions(n) if random_actions else agent.act_batch(self.obs, explore=True)
+        next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
+        done = np.logical_or(terminated, truncated)
+        stored_next = next_obs
+        ended = np.flatnonzero(done)
+        if ended.size:
+            stored_next = next_obs.copy()
+            for i in ended:
+                stored_next[i] = infos["final_obs"][i]
+        self.buffer.add_batch(self.obs, actions, rewards, stored_next, terminated, truncated)
+        self.obs = next_obs
+        self.returns += rewards
+        self.lengths += 1
+        finished = []
+        if ended.size:
+            final_info = infos["final_info"]
+            for i in ended:
+                info = {k: v[i] for k, v in final_info.items() if not k.startswith("_") and final_info.get(f"_{k}", done)[i]}
+                finished.append((int(self.lengths[i]), float(self.returns[i]), info))
+            self.returns[ended] = 0.0
+            self.lengths[ended] = 0
+            agent.reset_noise(ended)
+        return finished
+
+
 class CsvLog:
     """Rows appended to a CSV; on resume, only the rows at or before the checkpoint's step are kept."""
 
@@ -215,12 +275,16 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     checkpoint.write_json(out / "config.json", {"run": run_config or {}, "agent": agent_cfg.to_dict()})
 
     env = make_env()
-    obs_dim, act_space = env.observation_space.shape[0], env.action_space
+    vector = isinstance(env, gym.vector.VectorEnv)
+    obs_space = env.single_observation_space if vector else env.observation_space
+    act_space = env.single_action_space if vector else env.action_space
+    obs_dim = obs_space.shape[0]
     agent = DDPG(obs_dim, act_space.low, act_space.high, agent_cfg, device=device, seed=seed)
     capacity = buffer_capacity or agent_cfg.buffer_size
     buffer = ReplayBuffer(capacity, obs_dim, act_space.shape[0], seed=seed + 1)
 
     step, episode, wall_before, learning_before, eval_before = 0, 0, 0.0, 0.0, 0.0
+    update_credit = 0.0  # updates owed: updates_per_step per transition, paid in whole updates
     recent = collections.deque(maxlen=20)  # (return, success) of the last episodes, for the progress bar
     if state is not None:
         agent.load_state_dict(state["agent"])
@@ -228,14 +292,17 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
         evaluator.load_state_dict(state.get("evaluator", {}))
         step, episode, wall_before = state["step"], state["episode"], state["wall_time_s"]
         learning_before = state.get("learning_time_s", 0.0)
+        update_credit = state.get("update_credit", 0.0)
         eval_before = state.get("eval_time_s", 0.0)
         recent.extend(tuple(r) for r in state["recent"])
     episodes_csv = CsvLog(out / "episodes.csv", EPISODE_FIELDS, step if state else None)
     eval_csv = CsvLog(out / "eval.csv", ("step", *evaluator.fields, "wall_time_s"), step if state else None)
     writer = SummaryWriter(str(out / "tb"), purge_step=step if state else None)
 
-    collector = Collector(env, agent, buffer, seed=seed if seed_env_reset else None)
-    if state is not None:
+    collector = (VectorCollector if vector else Collector)(env, agent, buffer, seed=seed if seed_env_reset else None)
+    if state is not None and vector:
+        collector.load_state_dict(state["collector"])
+    elif state is not None:
         # Checkpoints are taken at episode ends, so the run continues with a fresh
         # episode drawn from the environment's generator as it was then.
         if state["env_rng"] is not None:
@@ -257,12 +324,14 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
                 "agent": agent.state_dict(),
                 "buffer": buffer.state_dict(),
                 "evaluator": evaluator.state_dict(),
-                "env_rng": collector.rng_state_at_episode_start,
+                "env_rng": None if vector else collector.rng_state_at_episode_start,
+                "collector": collector.state_dict() if vector else None,
                 "step": step,
                 "episode": episode,
                 "wall_time_s": wall(),
                 "learning_time_s": learning_time,
                 "eval_time_s": eval_time,
+                "update_credit": update_credit,
                 "recent": [list(r) for r in recent],
                 "obs_dim": obs_dim,
                 "act_dim": act_space.shape[0],
@@ -293,11 +362,13 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
         step += collector.num_envs
         losses = None
         if step >= cfg.learning_starts:
-            for _ in range(cfg.updates_per_step):
+            update_credit += cfg.updates_per_step * collector.num_envs
+            while update_credit >= 1.0:
                 losses = agent.update(buffer.sample(cfg.batch_size))
+                update_credit -= 1.0
         if learning:
             learning_time += time.perf_counter() - step_started
-        if losses is not None and step % 1000 == 0:
+        if losses is not None and step % 1000 < collector.num_envs:
             for name, value in losses.items():
                 writer.add_scalar(f"train/{name}", value, step)
 

@@ -9,7 +9,7 @@ import functools
 from pathlib import Path
 
 from agents import DDPGConfig
-from arm_mj.env.gym_env import make_env
+from arm_mj.env.gym_env import make_env, make_vector_env
 from arm_mj.env.models import load_arm
 from arm_mj.run import checkpoint, plots
 from arm_mj.run.config import TrainConfig
@@ -62,8 +62,11 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
         if not torch.cuda.is_available():
             raise ValueError(f"device {cfg.device!r}: torch sees no CUDA device here; pass --device cpu")
     arm = load_arm(cfg.model, cfg.mode)
-    env_factory = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
-    eval_env = env_factory()
+    eval_env = make_env(cfg.model, cfg.mode, **cfg.env_kwargs())
+    if cfg.num_envs == 1:
+        env_factory = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
+    else:
+        env_factory = functools.partial(make_vector_env, cfg.model, cfg.mode, cfg.num_envs, **cfg.env_kwargs())
     evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos") if cfg.video
                  else HeldOutEvaluator(eval_env, cfg.eval_episodes))
     result = train_agent(
