@@ -25,7 +25,7 @@ class DDPGConfig:
     """actor learning rate reached after actor_lr_decay_updates (None: no decay)"""
     actor_lr_decay_updates: int = 0
     """updates over which the actor learning rate moves linearly from actor_lr to actor_lr_final"""
-    batch_size: int = 256
+    batch_size: int = 4096
     """minibatch size sampled from the replay buffer per update"""
     buffer_size: int = 1_000_000
     """replay buffer capacity in transitions"""
@@ -47,7 +47,7 @@ class DDPGConfig:
     """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's random_eps"""
     ou_theta: float = 0.15
     """mean-reversion rate of the Ornstein-Uhlenbeck noise"""
-    updates_per_step: float = 1
+    updates_per_step: float = 0.0625
     """gradient updates per environment transition once learning has started (with a batch of
     envs, a fraction: e.g. 0.25 with 16 envs is 4 updates per batched step)"""
     policy_delay: int = 1
@@ -64,8 +64,8 @@ class DDPGConfig:
     """max gradient norm for actor and critic (0 = off)"""
     action_l2: float = 0.0
     """weight of mean((action / half range)^2) added to the actor loss (0 = off), as in HER's action_l2"""
-    bf16: bool = False
-    """bf16 autocast of the networks' matrix products (CPU AMX, GPU tensor cores); weights, optimiser state and TD target stay fp32"""
+    bf16: bool | None = None
+    """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX, a CUDA GPU)"""
 
     def __post_init__(self):
         # JSON/argparse round trips turn tuples into lists; keep one canonical type.

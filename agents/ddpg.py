@@ -14,6 +14,21 @@ from .noise import make_noise
 from .rng import get_rng_state, set_rng_state
 
 
+def bf16_is_fast(device: torch.device) -> bool:
+    """Whether bf16 matrix products beat fp32 on `device`: a CUDA GPU with bf16 support, or a
+    CPU with AMX (a bf16 matmul of our layer shapes ran 3-6x the fp32 rate on one) or AVX512-BF16."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    if device.type != "cpu":
+        return False
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((line for line in f if line.startswith("flags")), "").split()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
 class DDPG:
     def __init__(self, obs_dim: int, action_low, action_high,
                  config: DDPGConfig | None = None, device=None, seed: int = 0):
@@ -52,6 +67,7 @@ class DDPG:
         self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr,
                                              weight_decay=cfg.weight_decay)
 
+        self.bf16 = bf16_is_fast(self.device) if cfg.bf16 is None else cfg.bf16
         noise_seed, rng_seed = np.random.SeedSequence(seed).spawn(2)
         self.noise = make_noise(cfg, self.act_dim, noise_seed)
         self.rng = np.random.default_rng(rng_seed)
@@ -115,7 +131,7 @@ class DDPG:
     def _autocast(self):
         """bf16 matrix products where the config asks (the CPU's AMX units, a GPU's tensor
         cores); weights, optimiser state, losses and the TD target stay fp32."""
-        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16)
 
     def _norm(self, obs: torch.Tensor) -> torch.Tensor:
         return self.obs_norm(obs) if self.config.obs_norm else obs

@@ -23,7 +23,7 @@ from benchmarks.sweep import Cell, aggregate, finished_summary, markdown, plot_c
 TUTORIAL_SETUP = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
     ("actor_hidden", (300,)), ("critic_hidden", (300,)), ("batch_size", 32), ("buffer_size", 30_000),
-    ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False),
+    ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False), ("updates_per_step", 1), ("bf16", False),
 )
 """the tutorial's DDPG: no exploration noise, done never masked, learning once 30,000 transitions
 are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32; its cells leave out the
@@ -34,7 +34,7 @@ FIXES = (
     ("+noise", ("noise",)),
     ("+done-masking", ("bootstrap_terminations",)),
     ("+early-learning", ("learning_starts", "buffer_size")),
-    ("+our-networks-batch", ("actor_hidden", "critic_hidden", "batch_size")),
+    ("+our-networks-batch", ("actor_hidden", "critic_hidden", "batch_size", "updates_per_step", "bf16")),
     ("+obs-norm", ("obs_norm",)),
     ("+kinematic-defaults", ("actor_lr_final", "actor_lr_decay_updates", "random_eps")),
 )
@@ -68,12 +68,13 @@ def cells_for(models, modes, seeds: int, quick: bool, tutorial_row: bool, ablati
         shrink = _learning_sooner if quick else (lambda agent: agent)
         agent = shrink(TUTORIAL_SETUP)
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="tutorial-faithful two_link kinematic",
-                       agent=agent, eval_episodes=episodes, mode_defaults=False) for seed in range(seeds)]
+                       agent=agent, eval_episodes=episodes, mode_defaults=False, num_envs=1) for seed in range(seeds)]
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="ours two_link kinematic square",
                        eval_episodes=episodes) for seed in range(seeds)]
         if ablation:
             cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label=f"tutorial-faithful {fix}",
-                           agent=shrink(_with_fix(TUTORIAL_SETUP, fields)), eval_episodes=episodes, mode_defaults=False)
+                           agent=shrink(_with_fix(TUTORIAL_SETUP, fields)), eval_episodes=episodes, mode_defaults=False,
+                           num_envs=1)
                       for fix, fields in FIXES for seed in range(seeds)]
     return cells
 

@@ -30,6 +30,8 @@ class Cell:
     eval_episodes: int = 100
     mode_defaults: bool = True
     """apply the plain command's per-mode agent defaults under `agent` (False: DDPGConfig's own)"""
+    num_envs: int | None = None
+    """arms stepped together (None: the plain command's default)"""
 
     @property
     def row(self) -> str:
@@ -66,8 +68,9 @@ def _run_cell(args) -> dict:
     if done is not None:
         return done
     out = Path(directory) / cell.name
+    extra = {} if cell.num_envs is None else {"num_envs": cell.num_envs}
     cfg = TrainConfig(model=cell.model, mode=cell.mode, goal_mode=cell.goal_mode, seed=cell.seed,
-                      total_steps=cell.total_steps, out=str(out), eval_episodes=cell.eval_episodes)
+                      total_steps=cell.total_steps, out=str(out), eval_episodes=cell.eval_episodes, **extra)
     return train(cfg, cell.agent_config(), resume=(out / "checkpoint.pt").exists(), progress=False)
 
 

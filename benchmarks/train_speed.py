@@ -1,143 +1,169 @@
-"""Training speed of our DDPG against Stable-Baselines3, in one run.
+"""How fast the learner is, against the machine's own limit and against Stable-Baselines3.
 
-    pip install -e ".[bench]"
-    python -m benchmarks.train_speed throughput [--steps 3000]
-    python -m benchmarks.train_speed time-to-success [--budget 60000] [--threshold 0.9]
+    python -m benchmarks.train_speed updates           # update samples/s against today's update and the matmul limit
+    python -m benchmarks.train_speed threads           # the plain command alone and beside a busy core
+    python -m benchmarks.train_speed env [--quick]     # the vector env (benchmarks/vector_speed.py)
+    pip install -e ".[bench]" && python -m benchmarks.train_speed time-to-success [--seeds 1]
+    python -m benchmarks.train_speed all               # every table, in one run
 
-throughput: training steps per second (env step + one gradient update) of our
-agent and of SB3's DDPG on arm_mj/TwoLinkTorque-v0, with the same networks
-(512-64 actor and critic), batch size and learning start, timed after the
-warm-up; round-robin repeats, median.
+updates: samples/s of DDPG.update (one gradient step of critic and actor, soft
+target update) at the defaults (batch 1024, bf16 autocast where the CPU has
+AMX) against the eager fp32 batch-256 update of 0.1.0, and the ceiling the
+machine's own fp32 and bf16 matmul rates set for the same FLOPs, all in one
+process, 1 torch thread, round-robin repeats, medians.
 
-time-to-success: wall time until the held-out success rate (our evaluation,
-the same 100 goals) first reaches the threshold, for our defaults and for SB3
-TD3 with RL-Zoo-style MuJoCo defaults (400-300 networks, 10k random steps,
-Gaussian noise 0.1, lr 1e-3, batch 256), both on the 2-link torque arm,
-evaluated every `--eval-every` steps; evaluation time is not counted.
+threads: steps/s of `python -m arm_mj.train` (2-link kinematic, 6,000 steps,
+4,000 of them learning) with 1 and 2 torch threads, alone and beside one busy
+core (`python -c "while True: pass"`).
+
+time-to-success: wall time (evaluation excluded) until the held-out success
+(the same 100 goals) first reaches the threshold on the 2-link torque arm, for
+our defaults and for SB3 TD3 given the same networks (512-64), discount (0.9),
+Gaussian noise (0.2), tau (0.01), batch (1024), learning rate (1e-3), learning
+start, 16 envs and 4 gradient steps per vector step.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
 
 ENV_ID = "arm_mj/TwoLinkTorque-v0"
+OBS_DIM, ACT_DIM = 13, 2  # the 2-link torque arm's observation (with velocities) and action
 
 
-def _make_env():
-    import gymnasium as gym
+# --- updates ------------------------------------------------------------------------------
 
-    import arm_mj  # noqa: F401
+def _update_rate(cfg, buffer, seconds: float) -> float:
+    from agents import DDPG
 
-    return gym.make(ENV_ID)
-
-
-class _NoEvaluation:
-    """An evaluator for a run that is only timed."""
-
-    fields = ()
-
-    def __call__(self, policy, step):
-        return {}
-
-    def state_dict(self):
-        return {}
-
-    def load_state_dict(self, state):
-        pass
-
-    def close(self):
-        pass
+    agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), cfg, device="cpu")
+    for _ in range(3):  # warm-up: allocator and oneDNN kernels
+        agent.update(buffer.sample(cfg.batch_size))
+    done, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        agent.update(buffer.sample(cfg.batch_size))
+        done += 1
+    return done * cfg.batch_size / (time.perf_counter() - start)
 
 
-def _ours_throughput(steps: int, warmup: int) -> float:
-    import tempfile
+def _flops_per_sample(cfg) -> float:
+    """Matmul FLOPs of one update per sample: critic forward + backward (3 passes), target actor
+    and target critic forwards, actor forward + backward through the critic (3 + 3 passes)."""
+    def net(inputs, hidden, outputs):
+        widths = (inputs, *hidden, outputs)
+        return sum(2 * a * b for a, b in zip(widths, widths[1:]))
 
-    from agents import DDPGConfig
-    from arm_mj.run.loop import Schedule, train_agent
-
-    cfg = DDPGConfig(learning_starts=warmup, batch_size=256)
-    with tempfile.TemporaryDirectory() as out:
-        # The random warm-up steps make no updates and are not in the learning time.
-        result = train_agent(_make_env, cfg, _NoEvaluation(), out, Schedule(warmup + steps, (), 10**9), seed=0,
-                             device="cpu", buffer_capacity=warmup + steps, progress=False)
-    return steps / result.learning_time_s
+    critic = net(OBS_DIM + ACT_DIM, cfg.critic_hidden, 1)
+    actor = net(OBS_DIM, cfg.actor_hidden, ACT_DIM)
+    return 3 * critic + (actor + critic) + 3 * (actor + critic)
 
 
-def _sb3_ddpg_throughput(steps: int, warmup: int) -> float:
-    from stable_baselines3 import DDPG as SB3DDPG
-    from stable_baselines3.common.noise import NormalActionNoise
-
-    env = _make_env()
-    model = SB3DDPG(
-        "MlpPolicy", env, learning_starts=warmup, batch_size=256, buffer_size=warmup + steps, train_freq=1,
-        gradient_steps=1, policy_kwargs=dict(net_arch=dict(pi=[512, 64], qf=[512, 64])),
-        action_noise=NormalActionNoise(np.zeros(2), 0.2 * np.ones(2)), seed=0, device="cpu", verbose=0,
-    )
-    model.learn(total_timesteps=warmup)  # warm-up: random actions, no updates, not timed
-    start = time.perf_counter()
-    model.learn(total_timesteps=steps, reset_num_timesteps=False)
-    rate = steps / (time.perf_counter() - start)
-    env.close()
-    return rate
-
-
-def throughput(args) -> None:
+def _matmul_rate(dtype, batch: int, seconds: float) -> float:
+    """FLOP/s of the first-layer-sized product (batch x 512 @ 512 x 64), the bulk of the update's work."""
     import torch
 
-    rates = {"arm_mj DDPG (agents/)": [], "SB3 DDPG": []}
+    a, b = torch.randn(batch, 512, dtype=dtype), torch.randn(512, 64, dtype=dtype)
+    for _ in range(3):
+        a @ b
+    done, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        a @ b
+        done += 1
+    return done * 2 * batch * 512 * 64 / (time.perf_counter() - start)
+
+
+def updates(args) -> None:
+    import torch
+
+    from agents import DDPGConfig, ReplayBuffer
+    from agents.ddpg import bf16_is_fast
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    buffer = ReplayBuffer(50_000, OBS_DIM, ACT_DIM, seed=0)
+    n = 50_000
+    buffer.add_batch(rng.standard_normal((n, OBS_DIM)), rng.uniform(-1, 1, (n, ACT_DIM)), rng.standard_normal(n),
+                     rng.standard_normal((n, OBS_DIM)), rng.random(n) < 0.01, rng.random(n) < 0.005)
+    default = DDPGConfig()
+    rows = {
+        "0.1.0: eager fp32, batch 256": DDPGConfig(batch_size=256, bf16=False),
+        "fp32, batch 1024": DDPGConfig(batch_size=1024, bf16=False),
+        f"defaults: batch {default.batch_size}, bf16 {bf16_is_fast(torch.device('cpu')) if default.bf16 is None else default.bf16}": default,
+        "bf16, batch 4096": DDPGConfig(batch_size=4096, bf16=True),
+    }
+    rates = {name: [] for name in rows}
+    limits = {"fp32 matmul limit": [], "bf16 matmul limit": []}
+    flops = _flops_per_sample(default)
     for _ in range(args.repeats):
-        rates["arm_mj DDPG (agents/)"].append(_ours_throughput(args.steps, args.warmup))
-        rates["SB3 DDPG"].append(_sb3_ddpg_throughput(args.steps, args.warmup))
-    ours = statistics.median(rates["arm_mj DDPG (agents/)"])
-    print(f"\n{ENV_ID}, 512-64 actor and critic, batch 256, {args.steps} timed steps after {args.warmup} "
-          f"random ones, {args.repeats} round-robin repeats, torch threads {torch.get_num_threads()}\n")
-    print("| agent | training steps/s (median) | runs | × SB3 DDPG |")
-    print("|---|---:|---|---:|")
-    sb3 = statistics.median(rates["SB3 DDPG"])
-    for name, values in rates.items():
+        for name, cfg in rows.items():
+            rates[name].append(_update_rate(cfg, buffer, args.seconds))
+        limits["fp32 matmul limit"].append(_matmul_rate(torch.float32, default.batch_size, args.seconds) / flops)
+        limits["bf16 matmul limit"].append(_matmul_rate(torch.bfloat16, default.batch_size, args.seconds) / flops)
+    base = statistics.median(rates["0.1.0: eager fp32, batch 256"])
+    print(f"\nDDPG.update samples/s, 512-64 actor and critic, obs {OBS_DIM}, 1 torch thread, {args.repeats} "
+          f"round-robin repeats of {args.seconds:g} s, median; {flops / 1e6:.2f} MFLOP per sample\n")
+    print("| update | samples/s | × 0.1.0 update |")
+    print("|---|---:|---:|")
+    for name, values in {**rates, **limits}.items():
         median = statistics.median(values)
-        print(f"| {name} | {median:,.0f} | {', '.join(f'{v:.0f}' for v in values)} | {median / sb3:.2f} |")
-    del ours
+        print(f"| {name} | {median:,.0f} | {median / base:.2f} |")
 
 
-def _evaluate_sb3(model, env) -> float:
+# --- threads ------------------------------------------------------------------------------
+
+def _plain_command_rate(threads: int, busy: bool) -> float:
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if busy else None
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            command = [sys.executable, "-m", "arm_mj.train", "--model", "two_link", "--mode", "kinematic",
+                       "--total-steps", "6000", "--eval-every", "6000", "--eval-episodes", "1",
+                       "--learning-starts", "2000", "--threads", str(threads), "--out", f"{out}/run", "--no-progress"]
+            env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+            subprocess.run(command, check=True, capture_output=True, env=env)
+            import json
+
+            summary = json.loads(open(f"{out}/run/summary.json").read())
+            return summary["steps_per_s"]
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
+
+
+def threads(args) -> None:
+    rows = []
+    for n in (1, 2):
+        alone = statistics.median(_plain_command_rate(n, False) for _ in range(args.repeats))
+        beside = statistics.median(_plain_command_rate(n, True) for _ in range(args.repeats))
+        rows.append((n, alone, beside))
+    print(f"\nthe plain command (2-link kinematic, 6,000 steps, 4,000 learning, defaults), steps/s, "
+          f"median of {args.repeats}\n")
+    print("| torch threads | alone | beside one busy core | kept |")
+    print("|---:|---:|---:|---:|")
+    for n, alone, beside in rows:
+        print(f"| {n} | {alone:,.0f} | {beside:,.0f} | {beside / alone:.0%} |")
+
+
+# --- time to success ----------------------------------------------------------------------
+
+def _held_out_success(policy, env) -> float:
     from arm_mj.run.heldout import evaluate
 
-    summary, _ = evaluate(env, lambda obs: model.predict(obs, deterministic=True)[0], episodes=100)
+    summary, _ = evaluate(env, policy, episodes=100)
     return summary["success_rate"]
 
 
-def _time_to_success_sb3(budget: int, every: int, threshold: float) -> list[tuple[int, float, float]]:
-    from stable_baselines3 import TD3
-    from stable_baselines3.common.noise import NormalActionNoise
-
-    env, eval_env = _make_env(), _make_env()
-    model = TD3(
-        "MlpPolicy", env, learning_rate=1e-3, buffer_size=1_000_000, learning_starts=10_000, batch_size=256,
-        train_freq=1, gradient_steps=1, policy_kwargs=dict(net_arch=[400, 300]),
-        action_noise=NormalActionNoise(np.zeros(2), 0.1 * np.ones(2)), seed=0, device="cpu", verbose=0,
-    )
-    curve, trained = [], 0.0
-    while model.num_timesteps < budget:
-        start = time.perf_counter()
-        model.learn(total_timesteps=every, reset_num_timesteps=False)
-        trained += time.perf_counter() - start
-        rate = _evaluate_sb3(model, eval_env)
-        curve.append((model.num_timesteps, trained, rate))
-        print(f"  SB3 TD3 step {model.num_timesteps}: success {rate:.0%} after {trained / 60:.1f} min", flush=True)
-        if rate >= threshold:
-            break
-    return curve
-
-
-def _time_to_success_ours(budget: int, every: int, threshold: float) -> list[tuple[int, float, float]]:
-    import tempfile
-
+def _time_to_success_ours(budget: int, every: int, threshold: float, seed: int) -> list[tuple[int, float, float]]:
     from agents import DDPGConfig
+    from arm_mj.env.gym_env import make_env, make_vector_env
     from arm_mj.run.heldout import HeldOutEvaluator
     from arm_mj.run.loop import Schedule, train_agent
 
@@ -149,44 +175,101 @@ def _time_to_success_ours(budget: int, every: int, threshold: float) -> list[tup
         return summary["success_rate"] >= threshold
 
     with tempfile.TemporaryDirectory() as out:
-        train_agent(_make_env, DDPGConfig(), HeldOutEvaluator(_make_env(), 100), out,
-                    Schedule.every(budget, every, 10**9), seed=0, device="cpu", buffer_capacity=budget,
+        train_agent(lambda: make_vector_env("two_link", "torque", 16), DDPGConfig(),
+                    HeldOutEvaluator(make_env("two_link", "torque"), 100), out,
+                    Schedule.every(budget, every, 10**9), seed=seed, device="cpu", buffer_capacity=budget,
                     progress=False, on_evaluation=record)
     return curve
 
 
+def _time_to_success_sb3(budget: int, every: int, threshold: float, seed: int) -> list[tuple[int, float, float]]:
+    import gymnasium as gym
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    import arm_mj  # noqa: F401
+
+    envs = make_vec_env(ENV_ID, n_envs=16, seed=seed)
+    eval_env = gym.make(ENV_ID)
+    model = TD3(
+        "MlpPolicy", envs, learning_rate=1e-3, buffer_size=budget, learning_starts=2000, batch_size=1024,
+        tau=0.01, gamma=0.9, train_freq=1, gradient_steps=4, policy_kwargs=dict(net_arch=[512, 64]),
+        action_noise=NormalActionNoise(np.zeros(2), 0.2 * np.ones(2)), seed=seed, device="cpu", verbose=0,
+    )
+    curve, trained = [], 0.0
+    while model.num_timesteps < budget:
+        start = time.perf_counter()
+        model.learn(total_timesteps=every, reset_num_timesteps=False)
+        trained += time.perf_counter() - start
+        rate = _held_out_success(lambda obs: model.predict(obs, deterministic=True)[0], eval_env)
+        curve.append((model.num_timesteps, trained, rate))
+        print(f"  SB3 TD3 step {model.num_timesteps}: success {rate:.0%} after {trained / 60:.1f} min", flush=True)
+        if rate >= threshold:
+            break
+    return curve
+
+
 def time_to_success(args) -> None:
+    import torch
+
+    torch.set_num_threads(1)
     results = {}
-    for name, fn in (("arm_mj DDPG, defaults", _time_to_success_ours), ("SB3 TD3, RL-Zoo-style", _time_to_success_sb3)):
-        print(name)
-        results[name] = fn(args.budget, args.eval_every, args.threshold)
-    print(f"\n{ENV_ID}: time to {args.threshold:.0%} held-out success (100 goals, evaluated every "
-          f"{args.eval_every:,} steps, evaluation time excluded), budget {args.budget:,} steps\n")
-    print("| agent | steps to threshold | training time to threshold (min) | best success seen |")
-    print("|---|---:|---:|---:|")
-    for name, curve in results.items():
-        hit = next(((s, t) for s, t, r in curve if r >= args.threshold), None)
-        best = max(r for _, _, r in curve)
-        if hit:
-            print(f"| {name} | {hit[0]:,} | {hit[1] / 60:.1f} | {best:.0%} |")
-        else:
-            print(f"| {name} | not within {curve[-1][0]:,} | > {curve[-1][1] / 60:.1f} | {best:.0%} |")
+    for name, fn in (("arm_mj DDPG, defaults (16 arms)", _time_to_success_ours),
+                     ("SB3 TD3, same settings (16 envs)", _time_to_success_sb3)):
+        for seed in range(args.seeds):
+            print(f"{name}, seed {seed}")
+            results.setdefault(name, []).append(fn(args.budget, args.eval_every, args.threshold, seed))
+    print(f"\n{ENV_ID}: wall time to {args.threshold:.0%} held-out success (100 goals, evaluated every "
+          f"{args.eval_every:,} steps, evaluation time excluded), budget {args.budget:,} steps, 1 torch thread\n")
+    print("| agent | seed | steps to threshold | training time to threshold (min) | best success seen |")
+    print("|---|---:|---:|---:|---:|")
+    for name, curves in results.items():
+        for seed, curve in enumerate(curves):
+            hit = next(((s, t) for s, t, r in curve if r >= args.threshold), None)
+            best = max(r for _, _, r in curve)
+            if hit:
+                print(f"| {name} | {seed} | {hit[0]:,} | {hit[1] / 60:.2f} | {best:.0%} |")
+            else:
+                print(f"| {name} | {seed} | not within {curve[-1][0]:,} | > {curve[-1][1] / 60:.2f} | {best:.0%} |")
+
+
+def env(args) -> None:
+    from benchmarks import vector_speed
+
+    vector_speed.main(["--quick"] if args.quick else [])
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.train_speed", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
-    t = sub.add_parser("throughput")
-    t.add_argument("--steps", type=int, default=3000)
-    t.add_argument("--warmup", type=int, default=1000)
+    u = sub.add_parser("updates")
+    u.add_argument("--repeats", type=int, default=5)
+    u.add_argument("--seconds", type=float, default=2.0)
+    t = sub.add_parser("threads")
     t.add_argument("--repeats", type=int, default=3)
+    e = sub.add_parser("env")
+    e.add_argument("--quick", action="store_true")
     s = sub.add_parser("time-to-success")
     s.add_argument("--budget", type=int, default=60_000)
     s.add_argument("--eval-every", type=int, default=5_000)
     s.add_argument("--threshold", type=float, default=0.9)
+    s.add_argument("--seeds", type=int, default=1)
+    a = sub.add_parser("all")
+    for p in (a,):
+        p.add_argument("--repeats", type=int, default=3)
+        p.add_argument("--seconds", type=float, default=2.0)
+        p.add_argument("--quick", action="store_true")
+        p.add_argument("--budget", type=int, default=60_000)
+        p.add_argument("--eval-every", type=int, default=5_000)
+        p.add_argument("--threshold", type=float, default=0.9)
+        p.add_argument("--seeds", type=int, default=1)
     args = parser.parse_args(argv)
-    throughput(args) if args.what == "throughput" else time_to_success(args)
+    steps = {"updates": [updates], "threads": [threads], "env": [env], "time-to-success": [time_to_success],
+             "all": [updates, env, threads, time_to_success]}[args.what]
+    for step in steps:
+        step(args)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,9 @@ from agents import (DDPG, DDPGConfig, ReplayBatch, GaussianNoise, OrnsteinUhlenb
 
 OBS_DIM, ACT_DIM = 3, 2
 LOW, HIGH = np.array([-1.0, -2.0], np.float32), np.array([1.0, 0.5], np.float32)
-SMALL = dict(actor_hidden=(32, 16), critic_hidden=(32, 16), batch_size=16, buffer_size=1000)
+# fp32 and one update per step: the tests below check the update's arithmetic exactly.
+SMALL = dict(actor_hidden=(32, 16), critic_hidden=(32, 16), batch_size=16, buffer_size=1000, bf16=False,
+             updates_per_step=1)
 
 
 def make_agent(seed=0, **overrides):
@@ -375,7 +377,7 @@ def train_reach(steps=3000, seed=0):
     obs_dim = env.observation_space.shape[0]
     act_dim = env.action_space.shape[0]
     cfg = DDPGConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=64,
-                     learning_starts=500, tau=0.01, gamma=0.9, buffer_size=steps)
+                     learning_starts=500, tau=0.01, gamma=0.9, buffer_size=steps, updates_per_step=1, bf16=False)
     agent = DDPG(obs_dim, env.action_space.low, env.action_space.high, cfg, device="cpu", seed=seed)
     buf = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim, seed=seed)
     obs, _ = env.reset(seed=seed)
@@ -389,8 +391,7 @@ def train_reach(steps=3000, seed=0):
             obs, _ = env.reset()
             agent.reset_noise()
         if t >= cfg.learning_starts:
-            for _ in range(cfg.updates_per_step):
-                agent.update(buf.sample(cfg.batch_size))
+            agent.update(buf.sample(cfg.batch_size))
     return agent
 
 
@@ -519,3 +520,41 @@ def test_rng_state_roundtrip_for_legacy_random_state():
     other = np.random.RandomState(0)
     set_rng_state(other, saved)
     np.testing.assert_array_equal(other.uniform(size=4), expected)
+
+
+def test_bf16_autocast_keeps_weights_optimiser_state_and_td_target_in_fp32():
+    fp32, bf16 = make_agent(seed=3), make_agent(seed=3, bf16=True)
+    batch = random_batch(64)
+    y32, y16 = fp32.td_target(batch), bf16.td_target(batch)
+    assert y16.dtype == torch.float32
+    torch.testing.assert_close(y16, y32, atol=0.02, rtol=0.02)  # bf16 keeps ~3 significant digits
+    bf16.update(batch)
+    assert all(p.dtype == torch.float32 for p in (*bf16.actor.parameters(), *bf16.critic.parameters()))
+    for group in (bf16.actor_optim, bf16.critic_optim):
+        assert all(v.dtype == torch.float32 for s in group.state.values() for v in s.values() if v.dim() > 0)
+
+
+def test_batched_acting_gives_one_row_per_env_within_bounds():
+    agent = make_agent(random_eps=0.5)
+    obs = np.random.default_rng(0).standard_normal((7, OBS_DIM)).astype(np.float32)
+    greedy = agent.act_batch(obs, explore=False)
+    assert greedy.shape == (7, ACT_DIM) and greedy.dtype == np.float32
+    for i in range(7):  # the batched forward is the single one, row by row
+        np.testing.assert_allclose(greedy[i], agent.act(obs[i], explore=False), atol=1e-6)
+    noisy = agent.act_batch(obs, explore=True)
+    assert np.all(noisy >= LOW) and np.all(noisy <= HIGH) and not np.allclose(noisy, greedy)
+    assert agent.random_actions(5).shape == (5, ACT_DIM)
+
+
+def test_buffer_add_batch_equals_adding_one_by_one():
+    a, b = ReplayBuffer(10, OBS_DIM, ACT_DIM, seed=0), ReplayBuffer(10, OBS_DIM, ACT_DIM, seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(3):  # 12 rows into 10: the batch wraps around
+        rows = (rng.standard_normal((4, OBS_DIM)), rng.uniform(-1, 1, (4, ACT_DIM)), rng.standard_normal(4),
+                rng.standard_normal((4, OBS_DIM)), rng.random(4) < 0.5, rng.random(4) < 0.5)
+        a.add_batch(*rows)
+        for i in range(4):
+            b.add(*(r[i] for r in rows))
+    assert (a.pos, a.size) == (b.pos, b.size) == (2, 10)
+    for x, y in zip(a.sample(6), b.sample(6)):
+        np.testing.assert_array_equal(x, y)

@@ -16,7 +16,7 @@ import torch
 from arm_mj.env.models import assets_dir
 
 TINY = ["--actor-hidden", "8", "--critic-hidden", "8", "--batch-size", "8", "--learning-starts", "50",
-        "--eval-episodes", "1", "--no-progress"]
+        "--eval-episodes", "1", "--no-progress", "--num-envs", "1"]
 
 
 def _cli(module, *args, cwd=None, env=None, timeout=300):
@@ -90,7 +90,7 @@ def test_repeating_a_command_refuses_to_overwrite_the_run(user_model_run):
 
 def test_a_second_process_cannot_train_into_a_run_in_use(tmp_path):
     out = tmp_path / "busy"
-    first = subprocess.Popen([sys.executable, "-m", "arm_mj.train", "--total-steps", "3000", "--out", str(out), *TINY],
+    first = subprocess.Popen([sys.executable, "-m", "arm_mj.train", "--total-steps", "100000", "--out", str(out), *TINY],
                              env=dict(os.environ, OMP_NUM_THREADS="1"), stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
     try:

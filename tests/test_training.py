@@ -17,7 +17,7 @@ from arm_mj.run.checkpoint import CheckpointError
 
 TINY = [
     "--actor-hidden", "32", "32", "--critic-hidden", "32", "32", "--batch-size", "32",
-    "--learning-starts", "100", "--eval-episodes", "2", "--no-progress",
+    "--learning-starts", "100", "--eval-episodes", "2", "--no-progress", "--num-envs", "1",
 ]
 
 
@@ -66,9 +66,10 @@ def test_evaluate_cli_reports_the_held_out_success(smoke_run, tmp_path):
     assert len(report["episodes_detail"]) == 3
 
 
-def test_resume_after_kill_9_continues_exactly(tmp_path):
+@pytest.mark.parametrize("num_envs", ["1", "16"])
+def test_resume_after_kill_9_continues_exactly(tmp_path, num_envs):
     common = ["--model", "two_link", "--mode", "kinematic", "--total-steps", "1600", "--eval-every", "400",
-              "--checkpoint-every", "200", *TINY]
+              "--checkpoint-every", "200", *TINY, "--num-envs", num_envs]
     whole = tmp_path / "whole"
     assert _train([*common, "--out", str(whole)], timeout=300).returncode == 0
 
@@ -170,7 +171,7 @@ def test_the_kinematic_mode_default_actor_lr_and_user_overrides():
     from arm_mj.run.config import default_agent_config
 
     kinematic = default_agent_config("kinematic")
-    assert (kinematic.actor_lr, kinematic.actor_lr_final, kinematic.actor_lr_decay_updates) == (1e-3, 1e-4, 60_000)
+    assert (kinematic.actor_lr, kinematic.actor_lr_final, kinematic.actor_lr_decay_updates) == (1e-3, 1e-4, 3_750)
     assert kinematic.random_eps == 0.1
     assert default_agent_config("kinematic", actor_lr_final=3e-4).actor_lr_final == 3e-4
     assert default_agent_config("torque") == DDPGConfig()
@@ -202,7 +203,8 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
 def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_the_floor():
     from arm_mj.run.config import MIN_EVAL_EVERY, TrainConfig
 
-    assert TrainConfig(model="two_link", mode="kinematic").resolved().eval_every == 8_000  # 80k default budget
+    assert TrainConfig(model="two_link", mode="kinematic").resolved().eval_every == 5_000  # 40k budget: the floor
+    assert TrainConfig(model="three_link", mode="torque").resolved().eval_every == 10_000  # 100k: a tenth
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000).resolved().eval_every == MIN_EVAL_EVERY
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
 

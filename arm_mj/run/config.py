@@ -10,12 +10,12 @@ from pathlib import Path
 from agents import DDPGConfig
 
 DEFAULT_STEPS = {
-    ("two_link", "kinematic"): 80_000,
-    ("two_link", "position"): 80_000,
-    ("two_link", "torque"): 80_000,
-    ("three_link", "kinematic"): 150_000,
-    ("three_link", "position"): 250_000,
-    ("three_link", "torque"): 250_000,
+    ("two_link", "kinematic"): 40_000,
+    ("two_link", "position"): 40_000,
+    ("two_link", "torque"): 40_000,
+    ("three_link", "kinematic"): 100_000,
+    ("three_link", "position"): 100_000,
+    ("three_link", "torque"): 100_000,
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches)"""
 
@@ -26,11 +26,12 @@ MIN_EVAL_EVERY = 5_000
 MODE_AGENT_DEFAULTS: dict[str, dict] = {
     # The kinematic arm's action is a joint displacement. An actor that keeps
     # chasing a flat critic on the goal chatters off it: its rate decays to the
-    # DDPG paper's 1e-4. A policy pressing a folded joint on its stop never sees
-    # what unfolding does, as Gaussian noise around a saturated action stays on
-    # that side: one exploring step in ten is uniform (benchmarks/RESULTS.md,
-    # "The kinematic arm").
-    "kinematic": {"actor_lr_final": 1e-4, "actor_lr_decay_updates": 60_000, "random_eps": 0.1},
+    # DDPG paper's 1e-4, over 3,750 updates (60,000 transitions at the default
+    # replay ratio, one update of 4,096 samples per 16 transitions). A policy
+    # pressing a folded joint on its stop never sees what unfolding does, as
+    # Gaussian noise around a saturated action stays on that side: one exploring
+    # step in ten is uniform (benchmarks/RESULTS.md, "The kinematic arm").
+    "kinematic": {"actor_lr_final": 1e-4, "actor_lr_decay_updates": 3_750, "random_eps": 0.1},
 }
 """DDPGConfig fields the plain command sets per actuator mode, under any the user gives"""
 
@@ -64,10 +65,13 @@ class TrainConfig:
     """the hold rule: terminate after hold_steps + 1 consecutive on-goal steps"""
     control_dt: float = 0.1
     """seconds per action"""
-    num_envs: int = 1
+    num_envs: int = 16
     """arms stepped together (a vector env), each step one batched actor forward; 1: a single env"""
     device: str | None = None
     """torch device (None: cuda when available, else cpu)"""
+    threads: int = 1
+    """torch CPU threads of the learner: 1 keeps its speed when another process is busy beside it
+    (2 threads ran 13x slower beside one busy core here; benchmarks/RESULTS.md)"""
     video: bool = False
     """write a short evaluation clip at each evaluation (needs off-screen OpenGL)"""
 
@@ -80,7 +84,7 @@ class TrainConfig:
         if self.goal_mode not in GOAL_MODES:
             raise ValueError(f"goal_mode must be one of {', '.join(GOAL_MODES)}, got {self.goal_mode!r}")
         for name, low in (("total_steps", 1), ("seed", 0), ("eval_every", 1), ("eval_episodes", 1),
-                          ("checkpoint_every", 1), ("hold_steps", 0), ("num_envs", 1)):
+                          ("checkpoint_every", 1), ("hold_steps", 0), ("num_envs", 1), ("threads", 1)):
             value = getattr(self, name)
             if value is None and name in ("total_steps", "eval_every"):
                 continue

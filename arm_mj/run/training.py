@@ -17,7 +17,7 @@ from arm_mj.run.heldout import EVAL_SEED, HeldOutEvaluator
 from arm_mj.run.policy import check_same_model
 from arm_mj.run.loop import RunMismatchError, RunResult, Schedule, train_agent
 
-RESUMABLE_FIELDS = ("out", "total_steps", "device", "eval_every", "checkpoint_every", "video")
+RESUMABLE_FIELDS = ("out", "total_steps", "device", "threads", "eval_every", "checkpoint_every", "video")
 """TrainConfig fields a resumed run may change (out: the run directory, wherever it now is);
 the others define the run"""
 
@@ -35,6 +35,11 @@ class VideoEvaluator(HeldOutEvaluator):
         summary = super().__call__(policy, step)
         write_policy_video(self.env, policy, self.video_dir / f"eval_{step:08d}.mp4", seed=EVAL_SEED)
         return summary
+
+
+def transitions(cfg: TrainConfig) -> int:
+    """Transitions a run collects: its budget, rounded up to whole steps of all its arms."""
+    return -(-cfg.total_steps // cfg.num_envs) * cfg.num_envs
 
 
 def resume_config(run_dir: str | Path, changes: dict) -> tuple[TrainConfig, DDPGConfig]:
@@ -61,6 +66,9 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
 
         if not torch.cuda.is_available():
             raise ValueError(f"device {cfg.device!r}: torch sees no CUDA device here; pass --device cpu")
+    import torch
+
+    torch.set_num_threads(cfg.threads)
     arm = load_arm(cfg.model, cfg.mode)
     eval_env = make_env(cfg.model, cfg.mode, **cfg.env_kwargs())
     if cfg.num_envs == 1:
@@ -74,7 +82,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
         Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
         seed=cfg.seed, device=cfg.device, resume=resume, run_config=dataclasses.asdict(cfg),
         metadata={"model_path": str(arm.path), "model_fingerprint": arm.fingerprint()},
-        buffer_capacity=min(agent_cfg.buffer_size, cfg.total_steps), progress=progress,
+        buffer_capacity=min(agent_cfg.buffer_size, transitions(cfg)), progress=progress,
     )
     summary = summarize_run(cfg, agent_cfg, result)
     summary["plots"] = [str(p) for p in plots.plot_run(run_dir)]
