@@ -11,7 +11,8 @@ ASSETS = assets_dir()
 
 
 def test_bundled_models_resolve_by_name_and_file_name():
-    assert bundled_models() == ["three_link", "two_link"]
+    assert bundled_models() == ["two_link", "three_link", "four_link", "five_link", "six_link", "seven_link", "eight_link"]
+    assert resolve_model_path("five_link") is None  # built by arm_mj.env.generate, no file
     assert resolve_model_path("two_link") == ASSETS / "two_link.xml"
     assert resolve_model_path("three_link.xml") == ASSETS / "three_link.xml"
     assert resolve_model_path(str(ASSETS / "two_link.xml")) == (ASSETS / "two_link.xml").resolve()
@@ -19,7 +20,7 @@ def test_bundled_models_resolve_by_name_and_file_name():
 
 def test_unknown_model_names_the_bundled_ones():
     with pytest.raises(ModelError, match="two_link"):
-        resolve_model_path("four_link")
+        resolve_model_path("nine_link")
 
 
 def test_unknown_mode_is_refused():
@@ -27,7 +28,11 @@ def test_unknown_mode_is_refused():
         load_arm("two_link", "velocity")
 
 
-@pytest.mark.parametrize("name, n, joints", [("two_link", 2, ("shoulder", "elbow")), ("three_link", 3, ("shoulder", "elbow", "wrist"))])
+@pytest.mark.parametrize("name, n, joints", [
+    ("two_link", 2, ("shoulder", "elbow")),
+    ("three_link", 3, ("shoulder", "elbow", "wrist")),
+    ("five_link", 5, ("shoulder", "elbow_1", "elbow_2", "elbow_3", "wrist")),
+])
 def test_geometry(name, n, joints):
     arm = load_arm(name, "kinematic")
     assert arm.joint_names == joints

@@ -15,9 +15,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from arm_mj.env import generate
+from arm_mj.env.assets import FINGER_SITE, TARGET_BODY, assets_dir
+
 MODES = ("kinematic", "position", "torque")
-FINGER_SITE = "finger"
-TARGET_BODY = "target"
 
 # Used when a user's own model has no `servo` / `motor` default class; the same
 # numbers as assets/common.xml.
@@ -29,37 +30,31 @@ class ModelError(ValueError):
     """An arm model that the reach task cannot use, with what to change."""
 
 
-def assets_dir() -> Path:
-    """The folder holding the bundled MJCF models.
-
-    Installed from a wheel they sit inside the package (arm_mj/assets); in a
-    source checkout or an editable install they sit at the repository's top
-    level (assets/).
-    """
-    package = Path(__file__).resolve().parent.parent  # arm_mj/
-    for candidate in (package / "assets", package.parent / "assets"):
-        if (candidate / "two_link.xml").is_file():
-            return candidate
-    raise FileNotFoundError(
-        f"arm_mj's bundled models are missing: looked in {package / 'assets'} and "
-        f"{package.parent / 'assets'}. Reinstall arm_mj (pip install .)."
-    )
-
-
 def bundled_models() -> list[str]:
-    """Names of the arms shipped in assets/, e.g. ['three_link', 'two_link']."""
-    return sorted(p.stem for p in assets_dir().glob("*_link.xml"))
+    """Names of the bundled arms: the hand-written files in assets/ (two_link, three_link)
+    and the generated ones (four_link ... eight_link), by link count."""
+    files = {p.stem for p in assets_dir().glob("*_link.xml")}
+    generated = {generate.model_name(n) for n in range(generate.MIN_LINKS, generate.MAX_LINKS + 1)}
+    return sorted(files | generated, key=lambda name: (generate.link_count(name) or 99, name))
 
 
-def resolve_model_path(name_or_path: str | Path) -> Path:
-    """Turn `--model` into a file: a bundled name ('two_link', 'three_link.xml')
-    or a path to the user's own MJCF arm."""
+def _bundled_name(name_or_path: str | Path) -> str | None:
+    candidate = Path(name_or_path).expanduser()
+    stem = candidate.name[:-4] if candidate.name.endswith(".xml") else candidate.name
+    return stem if candidate.parent == Path(".") and stem in bundled_models() else None
+
+
+def resolve_model_path(name_or_path: str | Path) -> Path | None:
+    """Turn `--model` into a file: a bundled name ('two_link', 'three_link.xml') or a path
+    to the user's own MJCF arm. None for a bundled arm built by arm_mj.env.generate
+    ('five_link'), which has no file."""
     candidate = Path(name_or_path).expanduser()
     if candidate.is_file():
         return candidate.resolve()
-    stem = candidate.name[:-4] if candidate.name.endswith(".xml") else candidate.name
-    if candidate.parent == Path(".") and stem in bundled_models():
-        return assets_dir() / f"{stem}.xml"
+    stem = _bundled_name(name_or_path)
+    if stem is not None:
+        path = assets_dir() / f"{stem}.xml"
+        return path if path.is_file() else None
     raise ModelError(
         f"no arm model '{name_or_path}': it is neither a file nor a bundled model. "
         f"Bundled models: {', '.join(bundled_models())}; or pass the path to an MJCF file."
@@ -71,7 +66,8 @@ class ArmModel:
     """A compiled arm in one actuator mode, with the geometry the task needs."""
 
     name: str
-    path: Path
+    path: Path | None
+    """the MJCF file; None for an arm built by arm_mj.env.generate"""
     mode: str
     model: mujoco.MjModel
     joint_names: tuple[str, ...]
@@ -83,6 +79,11 @@ class ArmModel:
     @property
     def n_joints(self) -> int:
         return len(self.joint_names)
+
+    @property
+    def source(self) -> str:
+        """Where the arm came from, for messages: its file, or the generator."""
+        return str(self.path) if self.path is not None else f"the generated {self.name} arm"
 
     @property
     def reach(self) -> float:
@@ -99,14 +100,31 @@ class ArmModel:
 
 def load_arm(name_or_path: str | Path, mode: str = "torque") -> ArmModel:
     """Load, validate and compile an arm in `mode` (kinematic, position or torque)."""
-    if mode not in MODES:
-        raise ValueError(f"unknown actuator mode '{mode}': choose one of {', '.join(MODES)}")
+    _check_mode(mode)
     path = resolve_model_path(name_or_path)
+    if path is None:
+        name = _bundled_name(name_or_path)
+        return arm_from_spec(generate.arm_spec(generate.link_count(name)), mode, name)
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as err:  # MuJoCo raises ValueError with its parser's message
         raise ModelError(f"cannot parse MJCF file {path}: {err}") from err
-    joint_names = _validate(spec, path)
+    return arm_from_spec(spec, mode, path.stem, path)
+
+
+def _check_mode(mode: str) -> None:
+    if mode not in MODES:
+        raise ValueError(f"unknown actuator mode '{mode}': choose one of {', '.join(MODES)}")
+
+
+def arm_from_spec(spec: mujoco.MjSpec, mode: str = "torque", name: str | None = None,
+                  path: Path | None = None) -> ArmModel:
+    """Validate and compile an arm given as an MjSpec (edited in place: actuators and
+    sensors are added), e.g. one from arm_mj.env.generate.arm_spec."""
+    _check_mode(mode)
+    name = name or spec.modelname
+    where = path if path is not None else f"the generated {name} arm"
+    joint_names = _validate(spec, where)
     for actuator in list(spec.actuators):
         # A user's file may bring its own actuators; the mode decides them here.
         spec.delete(actuator)
@@ -116,9 +134,9 @@ def load_arm(name_or_path: str | Path, mode: str = "torque") -> ArmModel:
     try:
         model = spec.compile()
     except Exception as err:
-        raise ModelError(f"MuJoCo could not compile {path} in {mode} mode: {err}") from err
-    _check_chain(model, joint_names, path)
-    link_lengths = _measure_links(model, joint_names, path)
+        raise ModelError(f"MuJoCo could not compile {where} in {mode} mode: {err}") from err
+    _check_chain(model, joint_names, where)
+    link_lengths = _measure_links(model, joint_names, where)
     ranges = np.array(
         [
             model.jnt_range[model.joint(j).id] if model.jnt_limited[model.joint(j).id] else (-np.inf, np.inf)
@@ -127,7 +145,7 @@ def load_arm(name_or_path: str | Path, mode: str = "torque") -> ArmModel:
         dtype=float,
     )
     return ArmModel(
-        name=path.stem,
+        name=name,
         path=path,
         mode=mode,
         model=model,
@@ -176,9 +194,13 @@ def _validate(spec: mujoco.MjSpec, path: Path) -> list[str]:
 
 
 def _add_actuators(spec: mujoco.MjSpec, joint_names: list[str], mode: str) -> None:
-    default = spec.find_default("servo" if mode == "position" else "motor")
+    role = "servo" if mode == "position" else "motor"
+    shared = spec.find_default(role)
     for name in joint_names:
         joint = spec.joint(name)
+        # A joint's own class (servo_shoulder, motor_shoulder) when the file has one: the
+        # generator scales a joint's actuator by the inertia it carries.
+        default = spec.find_default(f"{role}_{name}") or shared
         actuator = spec.add_actuator(
             default=default, name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT
         )

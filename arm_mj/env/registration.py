@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-ARMS = {"TwoLink": "two_link", "ThreeLink": "three_link"}
+ARMS = {
+    "TwoLink": "two_link", "ThreeLink": "three_link", "FourLink": "four_link", "FiveLink": "five_link",
+    "SixLink": "six_link", "SevenLink": "seven_link", "EightLink": "eight_link",
+}
+"""id prefix -> bundled arm; two_link and three_link are files in assets/, the rest are built by arm_mj.env.generate"""
+LINKS = {model: n for n, model in enumerate(ARMS.values(), start=2)}
 MODE_NAMES = {"Kinematic": "kinematic", "Position": "position", "Torque": "torque"}
 
 
@@ -33,7 +38,7 @@ def register_envs() -> None:
     if GENERIC_ID not in gym.registry:
         gym.register(id=GENERIC_ID, entry_point="arm_mj.env.gym_env:ArmReachEnv", vector_entry_point=VECTOR_ENTRY_POINT)
     for arm_name, model in ARMS.items():
-        n_joints = 2 if model == "two_link" else 3
+        n_joints = LINKS[model]
         for mode_name, mode in MODE_NAMES.items():
             name = f"arm_mj/{arm_name}{mode_name}-v0"
             if name not in gym.registry:

@@ -188,7 +188,7 @@ class ArmReachVectorEnv(VectorEnv):
             ref = mujoco.MjData(m)
             mujoco.mj_kinematics(m, ref)
             if not np.allclose(ref.xaxis[joints], [0.0, 0.0, 1.0]):
-                raise ValueError(f"{arm.path}: the kinematic vector env needs every joint axis along world +z")
+                raise ValueError(f"{arm.source}: the kinematic vector env needs every joint axis along world +z")
             points = np.vstack([ref.xanchor[joints], ref.site_xpos[m.site(FINGER_SITE).id]])
             self._origin = points[0, :2].copy()
             self._links = np.diff(points[:, :2], axis=0)

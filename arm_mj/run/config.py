@@ -16,8 +16,12 @@ DEFAULT_STEPS = {
     ("three_link", "kinematic"): 100_000,
     ("three_link", "position"): 100_000,
     ("three_link", "torque"): 100_000,
+    **{(f"{word}_link", mode): 50_000 * (n - 1)
+       for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
+       for mode in ("kinematic", "position", "torque")},
 }
-"""the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches)"""
+"""the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches);
+50,000 steps per link beyond the first for the generated arms of 4 to 8 links"""
 
 MIN_EVAL_EVERY = 5_000
 """floor on the default evaluation interval: one held-out evaluation costs up to

@@ -19,7 +19,7 @@ def check_same_model(state: dict, cfg: TrainConfig, where) -> None:
                                          f"now ({err})") from None
     if saved is not None and arm.fingerprint() != saved:
         raise checkpoint.CheckpointError(
-            f"{where} was trained on another model than {arm.path} is now (the compiled models differ: "
+            f"{where} was trained on another model than {arm.source} is now (the compiled models differ: "
             f"fingerprint {saved[:12]} in the checkpoint, {arm.fingerprint()[:12]} now): restore the model "
             f"file the run was trained on, or train a new run")
 

@@ -81,7 +81,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
         env_factory, agent_cfg, evaluator, run_dir,
         Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
         seed=cfg.seed, device=cfg.device, resume=resume, run_config=dataclasses.asdict(cfg),
-        metadata={"model_path": str(arm.path), "model_fingerprint": arm.fingerprint()},
+        metadata={"model_path": arm.source, "model_fingerprint": arm.fingerprint()},
         buffer_capacity=min(agent_cfg.buffer_size, transitions(cfg)), progress=progress,
     )
     summary = summarize_run(cfg, agent_cfg, result)
