@@ -4,9 +4,11 @@
     python -m benchmarks.dmc_bridge --quick           # minutes: 10k steps, 1 seed, return at 5k and 10k
     python -m benchmarks.dmc_bridge --gamma 0.99      # a diagnostic beside the bridge: one field changed
 
-Reports the mean episode return (10 greedy episodes, 1000 steps each) at each
-checkpoint, against the published DDPG figures at 500k steps, mean of 10
-seeds (danijar/dreamerv3 score files): 964 +- 12 (easy), 974 +- 16 (hard).
+Reports the episode return (the mean of 10 greedy episodes, 1000 steps each) at
+each checkpoint: its IQM over seeds with rliable's stratified bootstrap 95%
+interval, and its mean and sample std, the form of the published DDPG figures at
+500k steps, mean of 10 seeds (danijar/dreamerv3 score files): 964 +- 12 (easy),
+974 +- 16 (hard).
 
 Each (task, seed) run has its own directory under --out, runs side by side up
 to --jobs, and writes returns.json after every checkpoint. A killed run resumes
@@ -174,24 +176,30 @@ def _run_worker(args) -> dict:
     return run(spec, directory)
 
 
-def _mean_std(values) -> str:
-    """'mean ± sample std (n seeds)', the form of the published figures; '–' for none."""
+def _over_seeds(values) -> str:
+    """'IQM [95% CI], mean ± sample std (n seeds)': the table's interval beside the published
+    figures' form; '–' for none."""
+    from benchmarks.sweep import iqm_interval
+
     if not values:
         return "–"
+    iqm, low, high = iqm_interval(values)
     spread = f" ± {statistics.stdev(values):.0f}" if len(values) > 1 else ""
-    return f"{statistics.mean(values):.0f}{spread} ({len(values)} seed{'s' if len(values) > 1 else ''})"
+    return (f"{iqm:.0f} [{low:.0f}, {high:.0f}], mean {statistics.mean(values):.0f}{spread} "
+            f"({len(values)} seed{'s' if len(values) > 1 else ''})")
 
 
 def table(directory: str | Path, tasks, checkpoints) -> str:
-    """Markdown: mean and spread of the return over the seeds that reached each checkpoint, from the returns on disk."""
-    lines = ["| task | " + " | ".join(f"{c:,} steps" for c in checkpoints) + " | published DDPG at 500k (10 seeds) |",
+    """Markdown: the return over the seeds that reached each checkpoint, from the returns on disk."""
+    lines = ["| task | " + " | ".join(f"{c:,} steps" for c in checkpoints)
+             + " | published DDPG at 500k (10 seeds, mean ± std) |",
              "|---|" + "---:|" * len(checkpoints) + "---:|"]
     for task in tasks:
         found = [json.loads(p.read_text()) for p in sorted(Path(directory).glob(f"reacher-{task}-s*/returns.json"))]
         cells = []
         for c in checkpoints:
             values = [r["returns"][str(c)] for r in found if str(c) in r["returns"]]
-            cells.append(_mean_std(values))
+            cells.append(_over_seeds(values))
         mean, std = PUBLISHED_500K[task]
         lines.append(f"| reacher-{task} | " + " | ".join(cells) + f" | {mean} ± {std} |")
     return "\n".join(lines)
@@ -238,9 +246,9 @@ def main(argv=None) -> None:
     text = table(out, args.tasks, sorted(args.checkpoints))
     (out / "table.md").write_text(text + "\n")
     learner = "defaults, unchanged" if args.gamma is None else f"defaults but gamma = {args.gamma:g}: a diagnostic"
-    print(f"\nour DDPG ({learner}) on dm_control reacher; episode return, mean ± std over the seeds "
-          f"that reached each step, {args.eval_episodes} greedy episodes each; "
-          f"{(time.perf_counter() - started) / 60:.1f} min\n")
+    print(f"\nour DDPG ({learner}) on dm_control reacher; episode return over the seeds that reached each "
+          f"step: IQM [95% CI, rliable's stratified bootstrap], mean ± sample std; {args.eval_episodes} greedy "
+          f"episodes each; {(time.perf_counter() - started) / 60:.1f} min\n")
     print(text)
     print(f"\nwrote {out / 'table.md'}")
 

@@ -92,15 +92,36 @@ def run_cells(cells: list, directory: str | Path, jobs: int | None = None, worke
         return list(pool.imap(worker, work))
 
 
-def bootstrap_interval(values, confidence: float = 0.95, resamples: int = 10_000, seed: int = 0) -> tuple[float, float]:
-    """Percentile bootstrap interval of the mean, resampling the values (seeds) with replacement."""
-    values = np.asarray(values, dtype=float)
-    if len(values) == 1:
-        return float(values[0]), float(values[0])
-    rng = np.random.default_rng(seed)
-    means = rng.choice(values, size=(resamples, len(values)), replace=True).mean(axis=1)
-    alpha = (1 - confidence) / 2
-    return float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
+def iqm_interval(values, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """The interquartile mean over seeds and rliable's stratified bootstrap interval of it
+    (Agarwal et al. 2021), as (iqm, low, high).
+
+    The IQM is the mean of the middle half, a quarter cut from each end (scipy's trim_mean:
+    with fewer than 4 seeds nothing is cut and it is the mean). The bootstrap is seeded, so a
+    table comes out the same each time it is made."""
+    import warnings
+
+    try:
+        from rliable import library, metrics
+    except ImportError:
+        raise ImportError('the table\'s intervals need rliable: pip install -e ".[bench]", then run the same '
+                          'command again (finished cells are read back)') from None
+
+    scores = {"row": np.asarray(values, dtype=float).reshape(-1, 1)}  # runs x tasks, one task
+    # rliable's StratifiedBootstrap (1.2.0) draws its resamples with the global np.random.choice,
+    # whatever random_state it is given: the global generator is seeded for the call, then put back.
+    caller_state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            # arch, under rliable, deprecates the random_state= that rliable passes it.
+            warnings.simplefilter("ignore", FutureWarning)
+            point, interval = library.get_interval_estimates(
+                scores, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps,
+                confidence_interval_size=confidence, random_state=np.random.RandomState(seed))
+    finally:
+        np.random.set_state(caller_state)
+    return float(point["row"][0]), float(interval["row"][0, 0]), float(interval["row"][1, 0])
 
 
 def _censored_median(steps: list) -> float | None:
@@ -111,7 +132,8 @@ def _censored_median(steps: list) -> float | None:
 
 
 def aggregate(cells: list[Cell], summaries: list[dict]) -> list[dict]:
-    """One row per table row: success mean and bootstrap interval over seeds, and the rest."""
+    """One row per table row: the held-out success's IQM over seeds with its interval (and its
+    mean), and the rest."""
     rows: dict[str, list[tuple[Cell, dict]]] = {}
     for cell, summary in zip(cells, summaries):
         rows.setdefault(cell.row, []).append((cell, summary))
@@ -119,16 +141,17 @@ def aggregate(cells: list[Cell], summaries: list[dict]) -> list[dict]:
     for row, members in rows.items():
         finals = [s["final_eval"] for _, s in members]
         success = [f["success_rate"] for f in finals]
-        low, high = bootstrap_interval(success)
+        iqm, low, high = iqm_interval(success)
         steps = [f["median_steps_to_success"] for f in finals if f.get("median_steps_to_success") is not None]
         to_80 = [s["steps_to_80pct_success"] for _, s in members]
         table.append({
             "row": row,
             "seeds": len(members),
             "budget": members[0][1]["total_steps"],
+            "success_iqm": iqm,
+            "success_iqm_low": low,
+            "success_iqm_high": high,
             "success_mean": float(np.mean(success)),
-            "success_low": low,
-            "success_high": high,
             "median_steps_to_success": float(np.median(steps)) if steps else None,
             "final_distance_m": float(np.mean([f["mean_final_distance"] for f in finals])),
             "steps_to_80pct": _censored_median(to_80),
@@ -140,16 +163,17 @@ def aggregate(cells: list[Cell], summaries: list[dict]) -> list[dict]:
 
 def markdown(table: list[dict]) -> str:
     lines = [
-        "| cell | seeds | budget (steps) | held-out success, mean [95% CI] | median steps to success | "
-        "final distance (cm) | steps to 80% (median over seeds; seeds that got there) | wall time per run (min) |",
+        "| cell | seeds | budget (steps) | held-out success, IQM [95% CI: rliable's stratified bootstrap] | "
+        "median steps to success | final distance (cm) | steps to 80% (median over seeds; seeds that got there) | "
+        "wall time per run (min) |",
         "|---|---:|---:|---|---:|---:|---|---:|",
     ]
     for r in table:
         steps = "–" if r["median_steps_to_success"] is None else f"{r['median_steps_to_success']:.0f}"
         to_80 = "–" if r["steps_to_80pct"] is None else f"{r['steps_to_80pct']:,.0f}"
         lines.append(
-            f"| {r['row']} | {r['seeds']} | {r['budget']:,} | {100 * r['success_mean']:.0f}% "
-            f"[{100 * r['success_low']:.0f}, {100 * r['success_high']:.0f}] | {steps} | "
+            f"| {r['row']} | {r['seeds']} | {r['budget']:,} | {100 * r['success_iqm']:.0f}% "
+            f"[{100 * r['success_iqm_low']:.0f}, {100 * r['success_iqm_high']:.0f}] | {steps} | "
             f"{100 * r['final_distance_m']:.1f} | {to_80} ({r['reached_80pct']}) | {r['wall_time_s'] / 60:.1f} |"
         )
     return "\n".join(lines)

@@ -57,7 +57,10 @@ def test_table_averages_the_seeds_that_reached_each_step(tmp_path):
     text = table(tmp_path, ["easy", "hard"], [100, 200, 300])
     lines = text.splitlines()
     assert len(lines) == 4
-    assert lines[2] == "| reacher-easy | 400 ± 141 (2 seeds) | 900 (1 seed) | – | 964 ± 12 |"
+    # IQM [95% CI], mean ± std: with 2 seeds the IQM is their mean, and a resample is
+    # {300, 300}, {300, 500} or {500, 500}.
+    assert lines[2] == ("| reacher-easy | 400 [300, 500], mean 400 ± 141 (2 seeds) "
+                        "| 900 [900, 900], mean 900 (1 seed) | – | 964 ± 12 |")
     assert lines[3] == "| reacher-hard | – | – | – | 974 ± 16 |"
 
 

@@ -5,19 +5,38 @@ import json
 import numpy as np
 import pytest
 
-from benchmarks.sweep import Cell, aggregate, bootstrap_interval, markdown, run_cells
+from benchmarks.sweep import Cell, aggregate, iqm_interval, markdown, run_cells
 
 TINY_AGENT = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 50))
 
 
-def test_bootstrap_interval_known_values():
-    assert bootstrap_interval([0.7]) == (0.7, 0.7)
-    assert bootstrap_interval([0.9, 0.9, 0.9]) == pytest.approx((0.9, 0.9))
-    # Means of two draws from {0, 1} are 0, 0.5, 1 with probabilities 1/4, 1/2, 1/4.
-    assert bootstrap_interval([0.0, 1.0]) == (0.0, 1.0)
-    low, high = bootstrap_interval([0.0, 1.0], confidence=0.4)
-    assert (low, high) == (0.5, 0.5)
-    assert bootstrap_interval([0.2, 0.4, 0.9], seed=3) == bootstrap_interval([0.2, 0.4, 0.9], seed=3)
+def test_iqm_is_the_mean_of_the_middle_half():
+    # 8 seeds: the two lowest and the two highest are cut, (0.2 + 0.3 + 0.5 + 0.6) / 4 = 0.4.
+    assert iqm_interval([1.0, 0.0, 0.3, 0.9, 0.1, 0.6, 0.2, 0.5])[0] == pytest.approx(0.4)
+    # 6 seeds: one cut from each end, (0.2 + 0.4 + 0.6 + 0.8) / 4 = 0.5; an outlier moves it nothing.
+    assert iqm_interval([0.0, 0.2, 0.4, 0.6, 0.8, 1.0])[0] == pytest.approx(0.5)
+    assert iqm_interval([-50.0, 0.2, 0.4, 0.6, 0.8, 1.0])[0] == pytest.approx(0.5)
+    # Fewer than 4 seeds: nothing is cut, the IQM is the mean.
+    assert iqm_interval([0.5, 0.9, 0.7])[0] == pytest.approx(0.7)
+
+
+def test_iqm_interval_holds_the_iqm_and_is_reproducible():
+    values = [0.1, 0.5, 0.55, 0.6, 0.9, 0.95]
+    iqm, low, high = iqm_interval(values, reps=500)
+    assert min(values) <= low < iqm < high <= max(values)
+    # Seeded: the same table each time, and the caller's global numpy draws untouched.
+    np.random.seed(5)
+    expected_draw = np.random.rand()
+    np.random.seed(5)
+    assert [iqm_interval(values, reps=500) for _ in range(3)] == [(iqm, low, high)] * 3
+    assert np.random.rand() == expected_draw
+    assert iqm_interval(values, reps=500, seed=1) != (iqm, low, high)
+    narrow = iqm_interval(values, reps=500, confidence=0.5)
+    assert low <= narrow[1] <= narrow[2] <= high
+    assert iqm_interval([0.9, 0.9, 0.9]) == pytest.approx((0.9, 0.9, 0.9))  # no spread: a zero-width interval
+    assert iqm_interval([0.7]) == pytest.approx((0.7, 0.7, 0.7))
+    # Two seeds, 0 and 1: a resample is {0, 0}, {0, 1} or {1, 1}, so the 95% interval spans both.
+    assert iqm_interval([0.0, 1.0]) == pytest.approx((0.5, 0.0, 1.0))
 
 
 def _summary(success, steps_to_80, steps=1000):
@@ -30,13 +49,16 @@ def test_aggregate_and_markdown_have_a_row_per_cell():
     summaries = [_summary(s, 800 if s >= 0.8 else None) for s in (1.0, 0.9, 0.95, 0.5, 0.9, 0.7)]
     table = aggregate(cells, summaries)
     assert [r["row"] for r in table] == ["two_link kinematic", "two_link torque"]
-    assert table[0]["success_mean"] == pytest.approx(0.95)
+    assert table[0]["success_iqm"] == pytest.approx(0.95) and table[0]["success_mean"] == pytest.approx(0.95)
     assert table[0]["steps_to_80pct"] == 800 and table[0]["reached_80pct"] == "3/3"
     assert table[1]["steps_to_80pct"] is None and table[1]["reached_80pct"] == "1/3"
-    assert table[1]["success_low"] <= np.mean([0.5, 0.9, 0.7]) <= table[1]["success_high"]
+    assert (table[1]["success_iqm"], table[1]["success_iqm_low"], table[1]["success_iqm_high"]) == \
+        iqm_interval([0.5, 0.9, 0.7])
     lines = markdown(table).splitlines()
     assert len(lines) == 2 + len(table)
-    assert lines[2].startswith("| two_link kinematic | 3 | 1,000 | 95% [")
+    assert "IQM [95% CI: rliable's stratified bootstrap]" in lines[0]
+    low, high = 100 * table[0]["success_iqm_low"], 100 * table[0]["success_iqm_high"]
+    assert lines[2].startswith(f"| two_link kinematic | 3 | 1,000 | 95% [{low:.0f}, {high:.0f}] |")
     assert "| – (1/3) |" in lines[3]
 
 
@@ -74,6 +96,6 @@ def test_table_only_tabulates_finished_cells_and_names_the_rest(tmp_path, capsys
     assert main([*args, "--table-only"]) == 0
     printed = capsys.readouterr().out
     assert "1 of 3 cells not finished, left out: two_link-kinematic-s2" in printed
-    assert "| two_link kinematic | 2 | 1,000 | 95% [" in (out / "table.md").read_text()
+    assert "| two_link kinematic | 2 | 1,000 | 95% [90, 100] |" in (out / "table.md").read_text()
     assert not (out / "two_link-kinematic-s2").exists()  # nothing was trained
     assert main(["--models", "three_link", "--modes", "torque", "--out", str(out), "--table-only"]) == 1
