@@ -3,6 +3,7 @@
     python -m benchmarks.dmc_bridge [--tasks easy hard] [--seeds 3] [--checkpoints 100000 250000 500000] [--jobs 2]
     python -m benchmarks.dmc_bridge --quick           # minutes: 10k steps, 1 seed, return at 5k and 10k
     python -m benchmarks.dmc_bridge --gamma 0.99      # a diagnostic beside the bridge: one field changed
+    python -m benchmarks.dmc_bridge --backend ray --address auto --storage /shared/dmc   # on a Ray cluster
 
 Reports the episode return (the mean of 10 greedy episodes, 1000 steps each) at
 each checkpoint: its IQM over seeds with rliable's stratified bootstrap 95%
@@ -33,6 +34,7 @@ from gymnasium import spaces
 from agents.rng import get_rng_state, set_rng_state
 from arm_mj.run.checkpoint import write_json
 from arm_mj.run.loop import RunMismatchError, Schedule, config_changes, train_agent
+from benchmarks.sweep import BackendError, add_backend_arguments, check_backend_arguments, run_cells_from_args
 
 PUBLISHED_500K = {"easy": (964, 12), "hard": (974, 16)}
 
@@ -219,6 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--gamma", type=float, default=None,
                         help="a diagnostic, not the bridge: train with this discount instead of the default "
                              "(default --out runs/dmc_bridge_gamma<G>)")
+    add_backend_arguments(parser, gpus=False)  # the bridge trains on the CPU
     return parser
 
 
@@ -234,15 +237,15 @@ def specs_from_args(args: argparse.Namespace) -> tuple[list[BridgeRun], Path]:
 
 
 def main(argv=None) -> None:
-    from benchmarks.sweep import run_cells
-
-    args = build_parser().parse_args(argv)
-    specs, out = specs_from_args(args)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    specs, default_out = specs_from_args(args)
+    out = check_backend_arguments(parser, args, default_out)
     started = time.perf_counter()
     try:
-        run_cells(specs, out, args.jobs, worker=_run_worker)
-    except RunMismatchError as err:  # the message says what to do; other errors keep their traceback
-        raise SystemExit(f"error: {err}") from None
+        result = run_cells_from_args(specs, args, worker=_run_worker)
+    except BackendError as err:
+        parser.error(str(err))
     text = table(out, args.tasks, sorted(args.checkpoints))
     (out / "table.md").write_text(text + "\n")
     learner = "defaults, unchanged" if args.gamma is None else f"defaults but gamma = {args.gamma:g}: a diagnostic"
@@ -251,6 +254,8 @@ def main(argv=None) -> None:
           f"episodes each; {(time.perf_counter() - started) / 60:.1f} min\n")
     print(text)
     print(f"\nwrote {out / 'table.md'}")
+    if result.failures:  # each cause, one line, says what to do; the traceback is in the run's failure.txt
+        raise SystemExit(f"error: {result.failure_line()}")
 
 
 if __name__ == "__main__":

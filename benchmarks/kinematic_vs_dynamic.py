@@ -6,10 +6,13 @@ default budgets and tabulates the held-out results.
     python -m benchmarks.kinematic_vs_dynamic --quick          # a smoke check, minutes
     python -m benchmarks.kinematic_vs_dynamic --models two_link --modes kinematic torque
     python -m benchmarks.kinematic_vs_dynamic --models two_link --modes kinematic --ablation   # what each fix buys
+    python -m benchmarks.kinematic_vs_dynamic --backend ray --address auto --storage /shared/kvd   # on a Ray cluster
 
 Re-running the same command resumes: finished cells are read back, a killed
-cell continues from its checkpoint. Writes table.md, table.csv and a learning
-curve per cell into the output directory, and prints the table.
+cell continues from its checkpoint, whichever back-end ran it; a cell that fails is
+named with its cause and left out of the table. Writes table.md, table.csv and a
+learning curve per cell into the output directory, and prints the table: the
+held-out success as the IQM over seeds with rliable's stratified bootstrap interval.
 """
 
 from __future__ import annotations
@@ -18,7 +21,18 @@ import argparse
 import time
 from pathlib import Path
 
-from benchmarks.sweep import Cell, aggregate, finished_summary, markdown, plot_curves, run_cells, write_csv
+from benchmarks.sweep import (
+    BackendError,
+    Cell,
+    add_backend_arguments,
+    aggregate,
+    check_backend_arguments,
+    finished_summary,
+    markdown,
+    plot_curves,
+    run_cells_from_args,
+    write_csv,
+)
 
 TUTORIAL_SETUP = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
@@ -93,13 +107,15 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="sweep directory (default runs/kinematic_vs_dynamic[_quick])")
     parser.add_argument("--table-only", action="store_true",
                         help="train nothing: tabulate the finished cells and list the unfinished ones")
+    add_backend_arguments(parser)
     args = parser.parse_args(argv)
 
-    out = Path(args.out or ("runs/kinematic_vs_dynamic" + ("_quick" if args.quick else "")))
+    out = check_backend_arguments(parser, args, "runs/kinematic_vs_dynamic" + ("_quick" if args.quick else ""))
     if args.ablation and args.no_tutorial_row:
         parser.error("--ablation adds to the tutorial-faithful row: drop --no-tutorial-row")
     cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_tutorial_row, args.ablation)
     started = time.perf_counter()
+    failed = ""
     if args.table_only:
         found = [(c, finished_summary(c, out)) for c in cells]
         missing = [c.name for c, summary in found if summary is None]
@@ -111,16 +127,27 @@ def main(argv=None) -> int:
         cells = [c for c, summary in found if summary is not None]
         summaries = [summary for _, summary in found if summary is not None]
     else:
-        summaries = run_cells(cells, out, args.jobs)
+        try:
+            result = run_cells_from_args(cells, args)
+        except BackendError as err:
+            parser.error(str(err))
+        if not result.cells:
+            print(f"no cell finished: {result.failure_line()}")
+            return 1
+        cells, summaries = result.cells, result.summaries
+        if result.failures:
+            failed = f"{result.failure_line()}; left out of the table, run again once fixed\n"
     table = aggregate(cells, summaries)
     text = markdown(table)
     (out / "table.md").write_text(text + "\n")
     write_csv(table, out / "table.csv")
     curves = plot_curves(cells, out)
     print(text)
+    if failed:
+        print(f"\n{failed}", end="")
     print(f"\n{len(cells)} cells in {(time.perf_counter() - started) / 60:.1f} min (cells already finished are "
           f"read back); wrote {out / 'table.md'}, {out / 'table.csv'} and {len(curves)} curves")
-    return 0
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

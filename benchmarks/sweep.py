@@ -1,19 +1,31 @@
-"""Run a set of training cells in parallel processes, resumably, and aggregate them.
+"""Run a set of training cells, resumably, on local processes or on a Ray cluster, and aggregate them.
 
 A cell is one training run (arm, mode, seed, budget, agent overrides) in its own
 directory under the sweep directory. Finished cells (summary.json present) are
-never run again; a cell with a checkpoint but no summary resumes from it.
+never run again, whichever back-end ran them; a cell with a checkpoint but no
+summary resumes from it. A cell that fails is reported and the others go on.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import multiprocessing
 import os
+import sys
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from arm_mj.run.cli_support import one_line, positive_float
+
+BACKENDS = ("local", "ray")
+FAILURE_FILE = "failure.txt"
+"""the traceback of a cell's last failure, in its directory (removed when the cell finishes)"""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +44,8 @@ class Cell:
     """apply the plain command's per-mode agent defaults under `agent` (False: DDPGConfig's own)"""
     num_envs: int | None = None
     """arms stepped together (None: the plain command's default)"""
+    checkpoint_every: int | None = None
+    """environment steps between checkpoints, the most a killed cell loses (None: the plain command's default)"""
 
     @property
     def row(self) -> str:
@@ -68,28 +82,216 @@ def _run_cell(args) -> dict:
     if done is not None:
         return done
     out = Path(directory) / cell.name
-    extra = {} if cell.num_envs is None else {"num_envs": cell.num_envs}
+    extra = {name: getattr(cell, name) for name in ("num_envs", "checkpoint_every") if getattr(cell, name) is not None}
     cfg = TrainConfig(model=cell.model, mode=cell.mode, goal_mode=cell.goal_mode, seed=cell.seed,
                       total_steps=cell.total_steps, out=str(out), eval_episodes=cell.eval_episodes, **extra)
     return train(cfg, cell.agent_config(), resume=(out / "checkpoint.pt").exists(), progress=False)
 
 
-def run_cells(cells: list, directory: str | Path, jobs: int | None = None, worker=None) -> list[dict]:
-    """Run every unfinished cell, `jobs` at a time (default: the core count).
+# --- running the cells --------------------------------------------------------------------------------
 
-    `worker((cell, directory))` runs one cell and returns its summary; the default
-    trains an arm `Cell`. It must be a module-level function (workers are spawned).
-    """
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    worker = worker or _run_cell
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(cells)))
-    work = [(cell, str(directory)) for cell in cells]
+
+class BackendError(RuntimeError):
+    """The Ray back-end missing or not reachable, before any cell runs: the message says what to do."""
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """What a sweep gives back, the same from either back-end."""
+
+    cells: list
+    """the cells that finished, now or in an earlier run, in the order they were given"""
+    summaries: list[dict]
+    """their summaries, one per cell of `cells`"""
+    failures: list[tuple[Any, str]]
+    """(cell, one-line cause) for each cell that failed; the traceback is in its directory's failure.txt"""
+
+    def failure_line(self) -> str | None:
+        """One line naming each failed cell and its cause, for a script's last word; None when none failed."""
+        if not self.failures:
+            return None
+        total = len(self.cells) + len(self.failures)
+        causes = "; ".join(f"{cell.name}: {cause}" for cell, cause in self.failures)
+        return f"{len(self.failures)} of {total} cells failed: {causes}"
+
+
+def _attempt(worker, item) -> tuple[bool, Any]:
+    """(True, summary) or (False, one-line cause): an error in a cell is reported, not raised,
+    so that it never stops the other cells. Runs where the cell runs, so the traceback is
+    written beside the cell's files."""
+    cell, directory = item
+    failure = Path(directory) / cell.name / FAILURE_FILE
+    try:
+        summary = worker(item)
+    except Exception as err:
+        try:
+            failure.parent.mkdir(parents=True, exist_ok=True)
+            failure.write_text(traceback.format_exc())
+        except OSError:
+            pass  # the cause still travels back; only the traceback is lost
+        return False, f"{type(err).__name__}: {one_line(err)}"
+    failure.unlink(missing_ok=True)
+    return True, summary
+
+
+class Tally:
+    """The driver's account of a sweep: each cell's outcome, and one tqdm line of cells
+    done / running / failed with an ETA; each failure's cause on a line of its own.
+
+    Finished cells are read back here rather than sent to a worker, so a resumed sweep
+    starts no process for them and the ETA counts only the cells still to run."""
+
+    def __init__(self, cells: list, directory: Path, desc: str, progress: bool):
+        from tqdm import tqdm
+
+        self.cells, self.directory = list(cells), directory
+        self.outcomes: dict[int, tuple[bool, Any]] = {}
+        for position, cell in enumerate(self.cells):
+            done = finished_summary(cell, directory) if isinstance(cell, Cell) else None
+            if done is not None:
+                self.outcomes[position] = (True, done)
+        self.pending = [p for p in range(len(self.cells)) if p not in self.outcomes]
+        self.failed = 0
+        self._running = 0
+        self._bar = tqdm(total=len(self.cells), initial=len(self.outcomes), desc=desc, unit="cell",
+                         disable=not progress, file=sys.stderr, dynamic_ncols=True)
+        self.running(0)
+
+    def item(self, position: int) -> tuple[Any, str]:
+        """What a worker is given: the cell and the directory the cells go into."""
+        return self.cells[position], str(self.directory)
+
+    def running(self, count: int) -> None:
+        self._running = count
+        self._bar.set_postfix_str(f"running {count}, failed {self.failed}")
+
+    def record(self, position: int, outcome: tuple[bool, Any]) -> None:
+        self.outcomes[position] = outcome
+        ok, payload = outcome
+        if not ok:
+            self.failed += 1
+            self._bar.write(f"failed: {self.cells[position].name}: {payload}", file=sys.stderr)
+        self._bar.update(1)
+        self.running(self._running)  # the failed count
+
+    def result(self) -> SweepResult:
+        self._bar.close()
+        done = [(self.cells[p], payload) for p, (ok, payload) in sorted(self.outcomes.items()) if ok]
+        return SweepResult([c for c, _ in done], [s for _, s in done],
+                           [(self.cells[p], payload) for p, (ok, payload) in sorted(self.outcomes.items()) if not ok])
+
+
+def _run_local(tally: Tally, worker, jobs: int | None) -> None:
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(tally.pending)))
     if jobs == 1:
-        return [worker(w) for w in work]
-    # spawn: a fresh interpreter per worker, nothing inherited from this process's MuJoCo or torch.
-    with multiprocessing.get_context("spawn").Pool(jobs, maxtasksperchild=1) as pool:
-        return list(pool.imap(worker, work))
+        for position in tally.pending:
+            tally.running(1)
+            tally.record(position, _attempt(worker, tally.item(position)))
+        return
+    # spawn, and one cell per process (Python 3.11+): a fresh interpreter for each cell, nothing
+    # inherited from this process's or another cell's MuJoCo or torch.
+    fresh = {"max_tasks_per_child": 1} if sys.version_info >= (3, 11) else {}
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"), **fresh) as pool:
+        futures = {pool.submit(_attempt, worker, tally.item(p)): p for p in tally.pending}
+        tally.running(jobs)
+        left = len(futures)
+        for future in as_completed(futures):
+            try:
+                outcome = future.result()
+            except Exception as err:  # the process itself died (BrokenProcessPool): the pool stops every cell
+                outcome = (False, f"{type(err).__name__}: {one_line(err)}; run the sweep again: each cell "
+                                  f"resumes from its last checkpoint")
+            left -= 1
+            tally.record(futures[future], outcome)
+            tally.running(min(jobs, left))
+
+
+def run_cells(cells: list, directory: str | Path, jobs: int | None = None, worker=None, *, backend: str = "local",
+              address: str | None = None, gpus_per_cell: float = 0.0, progress: bool = True) -> SweepResult:
+    """Run every unfinished cell and return the finished ones' summaries and the failures.
+
+    `backend` "local": `jobs` processes at a time (default: the core count; 1 runs in this
+    process). "ray": each cell a Ray task of 1 CPU and `gpus_per_cell` GPUs, retried from its
+    checkpoint when its worker dies; `address` a running cluster's (HOST:PORT, ray://HOST:PORT
+    or auto), or None to start a Ray of `jobs` CPUs (default: the core count) for this call; a
+    process already connected to Ray (ray.init) runs the cells there. A BackendError, before any
+    cell runs, when Ray is not installed or not reachable.
+
+    `worker((cell, directory))` runs one cell and returns its summary; the default trains an
+    arm `Cell`. It must be a module-level function (workers are fresh processes). A cell needs
+    a `name`: its directory under `directory`, where its files and any failure.txt go.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r}: use one of {', '.join(BACKENDS)}")
+    # Absolute: a worker on another node, or in another working directory, writes to the same place.
+    directory = Path(directory).resolve()
+    worker = worker or _run_cell
+    if backend == "local":
+        directory.mkdir(parents=True, exist_ok=True)
+        tally = Tally(cells, directory, "local", progress)
+        _run_local(tally, worker, jobs)
+        return tally.result()
+    from benchmarks import sweep_ray
+
+    with sweep_ray.connect(address, jobs):  # first: a BackendError leaves nothing behind
+        directory.mkdir(parents=True, exist_ok=True)
+        tally = Tally(cells, directory, "ray", progress)
+        sweep_ray.run(tally, worker, jobs, gpus_per_cell)
+    return tally.result()
+
+
+# --- the scripts' options -----------------------------------------------------------------------------
+
+
+def add_backend_arguments(parser: argparse.ArgumentParser, gpus: bool = True) -> None:
+    """--backend, --address, --storage (and --gpus-per-cell, for cells that can train on a GPU)."""
+    group = parser.add_argument_group("where the cells run (benchmarks.sweep)")
+    group.add_argument("--backend", choices=BACKENDS, default="local",
+                       help="local: a process per cell on this machine (default); ray: a Ray task per cell, "
+                            "retried from its checkpoint if its worker dies (pip install -e \".[ray]\")")
+    group.add_argument("--address", default=None,
+                       help="ray: a running cluster (HOST:PORT of its head, ray://HOST:PORT, or auto: the "
+                            "cluster this node belongs to); absent: start a Ray on this machine for the run")
+    group.add_argument("--storage", default=None,
+                       help="directory the cells go into (default: the script's --out); on a cluster, a "
+                            "filesystem every node mounts at the same path")
+    if gpus:
+        group.add_argument("--gpus-per-cell", type=positive_float, default=None,
+                           help="ray: each cell asks for this many GPUs and trains on one (a fraction packs "
+                                "several cells on a GPU); absent: each cell trains on the CPU")
+
+
+def check_backend_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace, default: str | Path) -> Path:
+    """Check the options add_backend_arguments added, as parser errors, and return where the
+    cells go: --storage, else the script's --out, else `default`; args.storage is set to it."""
+    out = getattr(args, "out", None)
+    if args.storage is not None and out is not None and Path(args.storage) != Path(out):
+        parser.error(f"--storage {args.storage} and --out {out} name two directories; give one of them")
+    if args.backend == "local":
+        for flag, value in (("--address", args.address), ("--gpus-per-cell", getattr(args, "gpus_per_cell", None))):
+            if value is not None:
+                parser.error(f"{flag} is for --backend ray; add --backend ray, or drop {flag}")
+    else:
+        from benchmarks import sweep_ray
+
+        try:
+            sweep_ray.check(args.address)
+        except BackendError as err:
+            parser.error(str(err))
+    args.storage = str(args.storage or out or default)
+    return Path(args.storage)
+
+
+def run_cells_from_args(cells: list, args: argparse.Namespace, worker=None) -> SweepResult:
+    """run_cells with the options add_backend_arguments added (and --jobs, where the script has it);
+    check_backend_arguments must have checked them and set args.storage."""
+    if args.storage is None:
+        raise ValueError("args.storage is unset: call check_backend_arguments(parser, args, default) after parsing")
+    return run_cells(cells, args.storage, getattr(args, "jobs", None), worker, backend=args.backend,
+                     address=args.address, gpus_per_cell=getattr(args, "gpus_per_cell", None) or 0.0)
+
+
+# --- the table ----------------------------------------------------------------------------------------
 
 
 def iqm_interval(values, confidence: float = 0.95, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:

@@ -1,4 +1,4 @@
-"""The benchmark table code on tiny budgets: intervals, aggregation, resume."""
+"""The benchmark table code on tiny budgets: intervals, aggregation, resume, failures."""
 
 import json
 
@@ -74,15 +74,36 @@ def test_steps_to_80_is_the_median_with_unfinished_seeds_counted_beyond_the_budg
 def test_sweep_runs_resumes_and_never_reruns_a_finished_cell(tmp_path):
     cells = [Cell("two_link", "kinematic", seed, total_steps=400, agent=TINY_AGENT, eval_episodes=2) for seed in (0, 1)]
     first = run_cells(cells, tmp_path, jobs=1)
-    assert [s["total_steps"] for s in first] == [400, 400]
+    assert first.cells == cells and first.failures == [] and first.failure_line() is None
+    assert [s["total_steps"] for s in first.summaries] == [400, 400]
     finished = tmp_path / cells[0].name / "summary.json"
     stamp = finished.stat().st_mtime_ns
     # Cell 1 "killed" after its checkpoint: summary gone, checkpoint kept.
     (tmp_path / cells[1].name / "summary.json").unlink()
     again = run_cells(cells, tmp_path, jobs=1)
     assert finished.stat().st_mtime_ns == stamp  # read back, not retrained
-    assert again[1]["final_eval"] == first[1]["final_eval"]
+    assert again.summaries[1]["final_eval"] == first.summaries[1]["final_eval"]
     assert json.loads((tmp_path / cells[1].name / "summary.json").read_text())["total_steps"] == 400
+
+
+def test_a_failed_cell_is_reported_and_the_others_finish(tmp_path, capsys):
+    good = Cell("two_link", "kinematic", 0, total_steps=400, agent=TINY_AGENT, eval_episodes=2)
+    bad = Cell("no_such_arm", "kinematic", 0, total_steps=400, agent=TINY_AGENT, eval_episodes=2)
+    result = run_cells([bad, good], tmp_path, jobs=1)
+    assert result.cells == [good] and result.summaries[0]["total_steps"] == 400
+    [(cell, cause)] = result.failures
+    assert cell == bad and "no_such_arm" in cause and "\n" not in cause
+    assert result.failure_line() == f"1 of 2 cells failed: {bad.name}: {cause}"
+    assert f"failed: {bad.name}: {cause}" in capsys.readouterr().err  # printed as it happened
+    assert "Traceback" in (tmp_path / bad.name / "failure.txt").read_text()
+
+
+def test_the_process_pool_reports_failures_as_in_process_runs_do(tmp_path, capsys):
+    broken = [Cell("no_such_arm", "kinematic", seed, total_steps=400, eval_episodes=2) for seed in (0, 1)]
+    pool = run_cells(broken, tmp_path / "pool", jobs=2)
+    alone = run_cells(broken, tmp_path / "alone", jobs=1)
+    assert pool.cells == [] and pool.failures == alone.failures and len(pool.failures) == 2
+    assert capsys.readouterr().err.count("failed: no_such_arm-kinematic-s") == 4
 
 
 def test_table_only_tabulates_finished_cells_and_names_the_rest(tmp_path, capsys):
