@@ -61,10 +61,17 @@ def main(argv=None) -> int:
 
     print(__doc__.split("\n\n")[2])
     with mujoco.viewer.launch_passive(physics.model.ptr, physics.data.ptr, key_callback=on_key) as viewer:
+        framed = loop.camera()
+        with viewer.lock():
+            # Open on the top view framing the reach, not MuJoCo's free camera far from the arm.
+            viewer.cam.type = framed.type
+            viewer.cam.lookat[:] = framed.lookat
+            viewer.cam.distance, viewer.cam.elevation, viewer.cam.azimuth = framed.distance, framed.elevation, framed.azimuth
         while viewer.is_running():
             started = time.perf_counter()
             with viewer.lock():
                 loop.tick()
+                viewer.set_texts((mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, *loop.overlay()))
             viewer.sync()
             time.sleep(max(0.0, physics.control_dt - (time.perf_counter() - started)))
     env.close()

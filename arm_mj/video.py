@@ -131,7 +131,7 @@ def _render(args) -> int:
     out = check_video_path(args.out or f"videos/{name}.mp4")
     # Every source's model and camera, before the first frame: no rendering is wasted on a size it cannot take.
     for _, env, _ in sources:
-        check_frame_settings(env.unwrapped.physics.model.ptr, args.width, args.height, args.camera)
+        check_frame_settings(env.unwrapped.physics.model.ptr, args.width, args.height, args.camera, framed=True)
     with tqdm(total=args.episodes * len(sources), unit="episode", desc="rendering") as bar:
         clips = [
             rollout_frames(env, policy, args.episodes, args.seed, args.width, args.height, args.camera, label, bar)

@@ -19,13 +19,35 @@ GL_FIX = (
     "(EGL through Mesa works without a GPU) and MUJOCO_GL=egl, or `apt-get install libosmesa6` "
     "with MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa."
 )
+FRAMED_VIEWS = {"top": -90.0, "perspective": -48.0}
+"""views framed from the arm's reach, by camera elevation (degrees)"""
+FRAME_MARGIN = 1.2
+"""half the frame's height, in reaches: the stretched arm and a goal at its tip fit"""
+
+
+def framing_camera(view: str, reach: float, base=(0.0, 0.0), fovy: float = 45.0):
+    """A free camera looking at the base from the distance at which a circle of
+    1.2 x `reach` fills the frame's height: `view` 'top' (straight down, +x right,
+    +y up, as the tutorial's window) or 'perspective' (tilted 42 degrees)."""
+    import mujoco
+
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.lookat[:] = (float(base[0]), float(base[1]), 0.0)
+    camera.distance = FRAME_MARGIN * reach / np.tan(np.radians(fovy / 2))
+    camera.elevation = FRAMED_VIEWS[view]
+    camera.azimuth = 90.0
+    return camera
+
+
 class RenderError(RuntimeError):
     """No OpenGL context could be made for off-screen rendering."""
 
 
-def check_frame_settings(model, width, height, camera: str) -> None:
+def check_frame_settings(model, width, height, camera: str, framed: bool = False) -> None:
     """Raise ValueError unless `model` (a mujoco.MjModel) can render `width` x `height`
-    frames from `camera`: positive integer sizes within its off-screen buffer, a camera it has.
+    frames from `camera`: positive integer sizes within its off-screen buffer, a camera it
+    has (or, with `framed`, one of the views framed from the reach).
 
     Checked before a renderer is made, so that a size or camera mistake is never
     reported as a missing OpenGL library.
@@ -42,24 +64,35 @@ def check_frame_settings(model, width, height, camera: str) -> None:
             f"lower the size, or raise <visual><global offwidth=\"{max(width, offwidth)}\" "
             f"offheight=\"{max(height, offheight)}\"/></visual> in the model"
         )
+    if framed and camera in FRAMED_VIEWS:
+        return
     if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         names = [model.camera(i).name for i in range(model.ncam)]
+        names += [view for view in FRAMED_VIEWS if framed and view not in names]
         raise ValueError(f"no camera named '{camera}' in the model; it has: {', '.join(names) or 'none'}")
 
 
 class FrameRenderer:
-    """RGB frames of a physics from one of its named cameras.
+    """RGB frames of a physics from one of its cameras.
+
+    Given the arm's `reach` (m), the views 'top' and 'perspective' are framed
+    from it (see `framing_camera`), so an 8-link arm or a user's arm with a 10 m
+    link fills the frame as the 2-link arm does; any other name is the model's
+    own camera. Without `reach`, every name is the model's camera.
 
     The goal square is drawn green while the finger is on it. Close it (or use
     it as a context manager): a renderer left to the garbage collector can
     raise at interpreter exit under OSMesa.
     """
 
-    def __init__(self, model, width: int = 320, height: int = 240, camera: str = "top"):
+    def __init__(self, model, width: int = 320, height: int = 240, camera: str = "top",
+                 reach: float | None = None, base=(0.0, 0.0)):
         import mujoco
 
-        check_frame_settings(model, width, height, camera)
-        self.camera = camera
+        framed = reach is not None
+        check_frame_settings(model, width, height, camera, framed=framed)
+        self.camera = (framing_camera(camera, reach, base, model.vis.global_.fovy)
+                       if framed and camera in FRAMED_VIEWS else camera)
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except (ValueError, TypeError):

@@ -84,7 +84,7 @@ class ArmReachEnv(gym.Env):
     | control_dt | 0.1 | seconds per action |
     | physics_dt | None | MuJoCo timestep in the dynamic modes (None: the model's, 5 ms) |
     | render_mode | None | "rgb_array" or None |
-    | width, height, camera | 320, 240, "top" | frames of `render()` |
+    | width, height, camera | 320, 240, "top" | frames of `render()`; "top" and "perspective" are framed from the reach, other names are the model's cameras |
 
     ## Version History
 
@@ -161,7 +161,8 @@ class ArmReachEnv(gym.Env):
             from arm_mj.env.frames import FrameRenderer
 
             width, height, camera = self.render_size
-            self._renderer = FrameRenderer(self.physics.model.ptr, width=width, height=height, camera=camera)
+            self._renderer = FrameRenderer(self.physics.model.ptr, width=width, height=height, camera=camera,
+                                           reach=self.task.reach, base=self.physics.base)
         return self._renderer.render(self.physics.data.ptr, on_goal=self.task.on_goal(self.physics))
 
     def close(self):

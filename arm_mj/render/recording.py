@@ -44,7 +44,9 @@ class EpisodeRecorder:
 
     def __init__(self, env, width=320, height=240, camera="top", title=None):
         self.env = env.unwrapped
-        self.renderer = FrameRenderer(self.env.physics.model.ptr, width=width, height=height, camera=camera)
+        physics = self.env.physics
+        self.renderer = FrameRenderer(physics.model.ptr, width=width, height=height, camera=camera,
+                                      reach=self.env.task.reach, base=physics.base)
         self.title = title
         self.frames: list[np.ndarray] = []
 

@@ -48,7 +48,7 @@ def default_agent_config(mode: str, **overrides) -> DDPGConfig:
 @dataclasses.dataclass
 class TrainConfig:
     model: str = "two_link"
-    """bundled arm name (two_link, three_link) or path to an MJCF arm"""
+    """bundled arm name (two_link, three_link, ... eight_link) or path to an MJCF arm"""
     mode: str = "kinematic"
     """actuator mode: kinematic, position or torque"""
     goal_mode: str = "random"

@@ -3,7 +3,10 @@ where the goal moves and the trained arm follows. `python -m arm_mj.play` shows 
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
+
+from arm_mj.env.frames import GOAL_RGBA, ON_GOAL_RGBA, framing_camera
 
 GOAL_MODES = ("drag", "moving", "random")
 
@@ -24,10 +27,35 @@ class PlayLoop:
         self.rng = np.random.default_rng(seed)
         self.t = 0.0
         self._circle = (0.6 * self.env.task.reach, 0.0)
+        self._model = self.env.physics.model.ptr  # the mujoco.MjModel the viewer draws
+        self._target_geom = mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_GEOM, "target")
+        self.info: dict = {}
+
+    def camera(self):
+        """The viewer's opening view: straight down, framing the arm's reach, as the videos."""
+        physics = self.env.physics
+        return framing_camera("top", self.env.task.reach, physics.base, physics.model.vis.global_.fovy)
+
+    def overlay(self) -> tuple[str, str]:
+        """The viewer's top-left text, labels and values: step, distance, hold, goal mode."""
+        task, physics = self.env.task, self.env.physics
+        labels = ["step", "distance", "hold", "goal"]
+        values = [str(task.steps), f"{100 * task.distance(physics):.1f} cm",
+                  f"{task.hold}/{task.hold_steps + 1}" + (" done" if task.succeeded else ""),
+                  self.goal_mode + (" (paused)" if self.paused else "")]
+        return "\n".join(labels), "\n".join(values)
+
+    def _paint_goal(self) -> None:
+        # The viewer draws the model's colours: the goal turns green on the model itself, as
+        # the videos' renderer turns it green in its scene.
+        if self._target_geom >= 0:
+            on_goal = self.env.task.on_goal(self.env.physics)
+            self._model.geom_rgba[self._target_geom] = ON_GOAL_RGBA if on_goal else GOAL_RGBA
 
     def reset(self, seed: int | None = None) -> None:
         self.env.reset(seed=seed)
         self.t = 0.0
+        self._paint_goal()
 
     def set_target(self, xy) -> None:
         self.env.physics.set_target(xy)
@@ -42,6 +70,7 @@ class PlayLoop:
         """One control step; returns the step's info (distance, on_goal, hold, ...)."""
         env, task, physics = self.env, self.env.task, self.env.physics
         if self.paused:
+            self._paint_goal()
             return task.info(physics)
         self.t += physics.control_dt
         if self.goal_mode == "moving":
@@ -53,4 +82,5 @@ class PlayLoop:
         # The goal may have moved since the last step (mouse or script): bring the sensors up to date first.
         physics.forward()
         _, _, _, _, info = env.step(self.policy(task.flat_observation(physics)))
+        self._paint_goal()
         return info
