@@ -60,10 +60,14 @@ def main(argv=None) -> int:
             print(f"goal mode: {loop.switch_goal_mode()}")
 
     print(__doc__.split("\n\n")[2])
-    with mujoco.viewer.launch_passive(physics.model.ptr, physics.data.ptr, key_callback=on_key) as viewer:
+    # No side panels: the arm, the goal and the overlay fill the window.
+    with mujoco.viewer.launch_passive(physics.model.ptr, physics.data.ptr, key_callback=on_key,
+                                      show_left_ui=False, show_right_ui=False) as viewer:
         framed = loop.camera()
+        # The viewer sets its default free camera once it has the model: the framed top view
+        # replaces it after the first sync, not before.
+        viewer.sync()
         with viewer.lock():
-            # Open on the top view framing the reach, not MuJoCo's free camera far from the arm.
             viewer.cam.type = framed.type
             viewer.cam.lookat[:] = framed.lookat
             viewer.cam.distance, viewer.cam.elevation, viewer.cam.azimuth = framed.distance, framed.elevation, framed.azimuth
@@ -71,7 +75,8 @@ def main(argv=None) -> int:
             started = time.perf_counter()
             with viewer.lock():
                 loop.tick()
-                viewer.set_texts((mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, *loop.overlay()))
+            # set_texts takes the viewer's lock itself: inside lock() it would wait forever.
+            viewer.set_texts((mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, *loop.overlay()))
             viewer.sync()
             time.sleep(max(0.0, physics.control_dt - (time.perf_counter() - started)))
     env.close()

@@ -8,7 +8,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 LAYERS = {"env": 0, "render": 1, "run": 2, "cli": 3}
-CLI_MODULES = {"arm_mj.train", "arm_mj.evaluate", "arm_mj.video", "arm_mj.play"}
+CLI_MODULES = {"arm_mj.train", "arm_mj.evaluate", "arm_mj.video", "arm_mj.play", "arm_mj.generate"}
 
 
 def module_name(path: Path) -> str:

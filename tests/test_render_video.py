@@ -175,6 +175,27 @@ def test_play_loop_follows_a_dragged_target():
     env.close()
 
 
+def test_play_loop_greens_the_goal_in_the_model_and_reports_the_hold():
+    from arm_mj.env.frames import GOAL_RGBA, ON_GOAL_RGBA
+
+    env = make_env("five_link", "kinematic")
+    loop = PlayLoop(env, _reaching_controller(env))
+    loop.reset(seed=1)
+    model = env.unwrapped.physics.model.ptr
+    target = model.geom("target").id
+    np.testing.assert_allclose(model.geom_rgba[target], GOAL_RGBA)
+    for _ in range(80):
+        info = loop.tick()
+    assert info["on_goal"]
+    np.testing.assert_allclose(model.geom_rgba[target], ON_GOAL_RGBA)  # the viewer draws the model's colours
+    labels, values = loop.overlay()
+    assert labels.splitlines() == ["step", "distance", "hold", "goal"]
+    assert values.splitlines()[0] == str(env.unwrapped.task.steps) and values.splitlines()[3] == "drag"
+    camera = loop.camera()
+    assert camera.elevation == -90 and camera.distance == pytest.approx(1.2 * 0.5 / np.tan(np.radians(22.5)))
+    env.close()
+
+
 def test_play_without_a_display_points_to_video(monkeypatch, capsys):
     from arm_mj import play
 

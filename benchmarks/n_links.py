@@ -1,0 +1,235 @@
+"""How does learning scale with the number of joints? The same DDPG on planar arms
+of 2 to 8 links (the tutorial's "squid arm"), kinematic and torque (position
+with --modes), at the plain command's budget for each n, beside an analytic
+reference: damped least-squares inverse kinematics through the same env.
+
+    python -m benchmarks.n_links [--links 2 3 4 5 6 7 8] [--modes kinematic torque] [--seeds 3] [--jobs 2]
+    python -m benchmarks.n_links --quick            # a smoke check, minutes
+    python -m benchmarks.n_links --table-only       # tabulate what has finished
+
+Re-running the same command resumes: finished cells are read back, a killed cell
+continues from its checkpoint. Writes table.md, table.csv, reference.csv,
+n_links.png and a learning curve per row into the output directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.sweep import (BackendError, Cell, add_backend_arguments, aggregate, check_backend_arguments,
+                              finished_summary, markdown, plot_curves, run_cells_from_args, write_csv)
+
+WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight"}
+QUICK_STEPS, QUICK_EPISODES = 2_000, 5
+
+
+def model(n: int) -> str:
+    return f"{WORDS[n]}_link"
+
+
+def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
+    budget = QUICK_STEPS if quick else None  # None: the plain command's budget for that n (50,000 per link beyond one)
+    episodes = QUICK_EPISODES if quick else 100
+    # Seed-major: a sweep stopped early has every row's first seed before any row's second.
+    return [Cell(model(n), mode, seed, budget, eval_episodes=episodes, label=f"{n} links {mode}")
+            for seed in range(seeds) for n in links for mode in modes]
+
+
+def dls_policy(env, damping: float = 0.02, posture_gain: float = 0.1):
+    """Damped least-squares IK on the env's own physics: the joint motion that moves the
+    finger straight at the goal, Δq = Jᵀ(JJᵀ + λ²I)⁻¹ Δx, plus a null-space pull of the
+    inner joints toward straight (away from their stops), as a rate command.
+
+    The rates are scaled down together to the action bound; the torque arm gets the
+    command whose steady speed is that rate (full command: 1.5 rad/s, assets/README.md)."""
+    unwrapped = env.unwrapped
+    physics, task = unwrapped.physics, unwrapped.task
+    dt, mode = physics.control_dt, physics.mode
+    top_speed = 1.0 if mode != "torque" else 1.5
+
+    def act(_observation):
+        after_base = physics.joint_points()  # elbow, ..., finger, relative to the base
+        points = np.vstack([np.zeros(2), after_base[:-1]])  # each joint's axis
+        finger, goal = after_base[-1], physics.target()
+        error = goal - finger
+        jacobian = np.stack([-(finger[1] - points[:, 1]), finger[0] - points[:, 0]])  # 2 x n, z cross r
+        inverse = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + damping**2 * np.eye(2))
+        step = inverse @ error
+        posture = -posture_gain * physics.joint_angles()
+        posture[0] = 0.0  # the shoulder has no stop to keep away from
+        step = step + (np.eye(task.n) - inverse @ jacobian) @ posture
+        rates = step / dt
+        rates /= max(1.0, np.abs(rates).max() / top_speed)
+        return (rates / top_speed).astype(np.float32)
+
+    return act
+
+
+def reference_rows(links, modes, episodes: int) -> list[dict]:
+    from arm_mj.env.gym_env import make_env
+    from arm_mj.run.heldout import evaluate
+
+    rows = []
+    for n in links:
+        for mode in modes:
+            env = make_env(model(n), mode)
+            summary, _ = evaluate(env, dls_policy(env), episodes)
+            env.close()
+            rows.append({"row": f"{n} links {mode}", "links": n, "mode": mode, "episodes": episodes,
+                         **{k: summary[k] for k in ("success_rate", "median_steps_to_success", "mean_final_distance",
+                                                    "failures_never_reached", "failures_reached_not_held",
+                                                    "failures_ended_at_joint_limit")}})
+    return rows
+
+
+def reference_markdown(rows: list[dict]) -> str:
+    lines = ["| arm | held-out goals | DLS IK success | median steps to success | final distance (cm) |",
+             "|---|---:|---:|---:|---:|"]
+    for r in rows:
+        steps = "–" if r["median_steps_to_success"] is None else f"{r['median_steps_to_success']:.0f}"
+        lines.append(f"| {r['row']} | {r['episodes']} | {100 * r['success_rate']:.0f}% | {steps} | "
+                     f"{100 * r['mean_final_distance']:.1f} |")
+    return "\n".join(lines)
+
+
+def failure_counts(cells: list[Cell], directory: Path, episodes: int) -> list[dict]:
+    """What `python -m arm_mj.evaluate` reports for each finished cell's final policy (its
+    evaluation.json, written once and read back after)."""
+    from arm_mj.run.checkpoint import write_json
+    from arm_mj.run.heldout import evaluate
+    from arm_mj.run.policy import load_policy
+
+    counts = []
+    for cell in cells:
+        path = directory / cell.name / "evaluation.json"
+        if not path.is_file():
+            policy, env, _ = load_policy(directory / cell.name)
+            summary, _ = evaluate(env, policy, episodes)
+            env.close()
+            write_json(path, summary)
+        counts.append(json.loads(path.read_text()))
+    return counts
+
+
+def failure_markdown(cells: list[Cell], counts: list[dict]) -> str:
+    """Why the learned policies fail, summed over seeds: the held-out evaluator's counts."""
+    rows: dict[str, list[int]] = {}
+    for cell, final in zip(cells, counts):
+        total = rows.setdefault(cell.row, [0, 0, 0, 0])
+        for i, key in enumerate(("episodes", "failures_never_reached", "failures_reached_not_held",
+                                 "failures_ended_at_joint_limit")):
+            total[i] += final[key]
+    lines = ["| cell | episodes (all seeds) | never reached | reached, not held | failed with a joint on its stop |",
+             "|---|---:|---:|---:|---:|"]
+    lines += [f"| {row} | {e} | {a} | {b} | {c} |" for row, (e, a, b, c) in rows.items()]
+    return "\n".join(lines)
+
+
+def plot(table: list[dict], reference: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (success_ax, steps_ax) = plt.subplots(1, 2, figsize=(10, 3.6))
+    modes = sorted({r["row"].split(" links ")[1] for r in table})
+    for mode in modes:
+        rows = sorted((r for r in table if r["row"].endswith(f" {mode}")), key=lambda r: int(r["row"].split()[0]))
+        n = [int(r["row"].split()[0]) for r in rows]
+        centre = np.array([100 * r["success_iqm"] for r in rows])
+        low = centre - np.array([100 * r["success_iqm_low"] for r in rows])
+        high = np.array([100 * r["success_iqm_high"] for r in rows]) - centre
+        line = success_ax.errorbar(n, centre, yerr=[low, high], marker="o", capsize=3, label=f"DDPG {mode}")
+        steps = [(k, r["median_steps_to_success"]) for k, r in zip(n, rows) if r["median_steps_to_success"] is not None]
+        if steps:
+            steps_ax.plot(*zip(*steps), marker="o", color=line[0].get_color(), label=f"DDPG {mode}")
+        ref = sorted((r for r in reference if r["mode"] == mode), key=lambda r: r["links"])
+        if ref:
+            success_ax.plot([r["links"] for r in ref], [100 * r["success_rate"] for r in ref], ls="--",
+                            color=line[0].get_color(), label=f"DLS IK {mode}")
+            ref_steps = [(r["links"], r["median_steps_to_success"]) for r in ref if r["median_steps_to_success"] is not None]
+            if ref_steps:
+                steps_ax.plot(*zip(*ref_steps), ls="--", color=line[0].get_color(), label=f"DLS IK {mode}")
+    success_ax.set(xlabel="links", ylabel="held-out success (%)", ylim=(0, 102),
+                   title="success: IQM over seeds, 95% stratified bootstrap")
+    steps_ax.set(xlabel="links", ylabel="median steps to success", title="steps to success (hold included)")
+    for ax in (success_ax, steps_ax):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.n_links", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--links", type=int, nargs="+", default=list(range(2, 9)), choices=range(2, 9), metavar="N")
+    parser.add_argument("--modes", nargs="+", default=["kinematic", "torque"], choices=["kinematic", "position", "torque"])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--jobs", type=int, default=None, help="cells at once (default: the core count)")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"{QUICK_STEPS:,}-step cells, {QUICK_EPISODES} held-out goals, one seed: a smoke check")
+    parser.add_argument("--reference-episodes", type=int, default=None,
+                        help="held-out goals for the DLS IK row (default 100; 10 with --quick)")
+    parser.add_argument("--out", default=None, help="sweep directory (default runs/n_links[_quick])")
+    parser.add_argument("--table-only", action="store_true",
+                        help="train nothing: tabulate the finished cells and list the unfinished ones")
+    add_backend_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error("--seeds must be at least 1")
+    seeds = 1 if args.quick else args.seeds
+    out = check_backend_arguments(parser, args, "runs/n_links" + ("_quick" if args.quick else ""))
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+
+    reference = reference_rows(args.links, args.modes, args.reference_episodes or (10 if args.quick else 100))
+    with (out / "reference.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, list(reference[0]))
+        writer.writeheader()
+        writer.writerows(reference)
+    print(reference_markdown(reference) + "\n", flush=True)
+
+    cells = cells_for(args.links, args.modes, seeds, args.quick)
+    if args.table_only:
+        found = [(c, finished_summary(c, out)) for c in cells]
+        missing = [c.name for c, summary in found if summary is None]
+        if missing:
+            print(f"{len(missing)} of {len(cells)} cells not finished, left out: {', '.join(missing)}\n")
+        cells = [c for c, summary in found if summary is not None]
+        summaries = [summary for _, summary in found if summary is not None]
+        if not cells:
+            print(f"no finished cells in {out}: run without --table-only first")
+            return 1
+    else:
+        try:
+            result = run_cells_from_args(cells, args)
+        except BackendError as err:
+            parser.error(str(err))
+        if result.failure_line():
+            print(result.failure_line())
+        cells, summaries = result.cells, result.summaries
+        if not cells:
+            return 1
+    table = aggregate(cells, summaries)
+    text = markdown(table)
+    failures = failure_markdown(cells, failure_counts(cells, out, cells[0].eval_episodes))
+    (out / "table.md").write_text(f"{text}\n\n{failures}\n\n{reference_markdown(reference)}\n")
+    write_csv(table, out / "table.csv")
+    plot(table, reference, out / "n_links.png")
+    curves = plot_curves(cells, out)
+    print(text + "\n\n" + failures)
+    print(f"\n{len(cells)} cells in {(time.perf_counter() - started) / 60:.1f} min (cells already finished are "
+          f"read back); wrote {out / 'table.md'}, {out / 'n_links.png'} and {len(curves)} curves")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
