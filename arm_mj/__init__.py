@@ -1,18 +1,18 @@
 """arm_mj: a MuJoCo reaching benchmark for planar robot arms.
 
 Importing the package registers the Gymnasium ids 'arm_mj/<Arm><Mode>-v0'
-(TwoLink / ThreeLink x Kinematic / Position / Torque). Importing it does not
+(TwoLink ... EightLink x Kinematic / Position / Torque). Importing it does not
 import MuJoCo, so entry points can choose MUJOCO_GL first.
 
 Layers, each importing only those before it: `arm_mj.env` (simulation,
 environments) <- `arm_mj.render` (GL back-end, videos) <- `arm_mj.run`
 (training, evaluation, checkpoints) <- the CLI modules (`arm_mj.train`,
-`.evaluate`, `.video`, `.play`).
+`.evaluate`, `.video`, `.play`, `.generate`).
 """
 
 from arm_mj.env.registration import env_id, register_envs
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 __all__ = ["env_id", "register_envs"]
 
 register_envs()
