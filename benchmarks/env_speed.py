@@ -1,7 +1,7 @@
 """Single-environment random-action steps per second, every arm x mode, beside
 dm_control's reacher-easy and Gymnasium's Reacher-v5 in the same run.
 
-    python -m benchmarks.env_speed [--steps 4000] [--repeats 5]
+    python -m benchmarks.env_speed [--steps 4000] [--repeats 5] [--links 2 3 4 5 6 7 8]
 
 Each environment is timed `repeats` times, round-robin so that drift on a
 shared machine spreads over all of them; the table quotes medians and ratios
@@ -37,7 +37,7 @@ def _time_gym(env, actions) -> float:
     return len(actions) / (time.perf_counter() - start)
 
 
-def _cases():
+def _cases(links=None):
     """(label, timing note, interface, factory, action size)."""
     import gymnasium as gym
     from dm_control import suite
@@ -61,7 +61,11 @@ def _cases():
             2,
         )
     )
-    for model, n in (("two_link", 2), ("three_link", 3)):
+    from arm_mj.env.registration import LINKS
+
+    for model, n in LINKS.items():  # two_link ... eight_link
+        if links is not None and n not in links:
+            continue
         for mode in ("kinematic", "position", "torque"):
             timing = "0.1 s, kinematic" if mode == "kinematic" else "0.1 s, 20 physics steps"
             cases.append((f"{model} {mode}", timing, "dm_env", lambda m=model, md=mode: environment.load(m, md, seed=0), n))
@@ -73,9 +77,11 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=4000, help="steps per timing")
     parser.add_argument("--repeats", type=int, default=5, help="timings per environment (median quoted)")
+    parser.add_argument("--links", type=int, nargs="+", default=None, choices=range(2, 9), metavar="N",
+                        help="arms to time (default: every one, 2 to 8 links)")
     args = parser.parse_args(argv)
 
-    cases = _cases()
+    cases = _cases(args.links)
     envs = [factory() for _, _, _, factory, _ in cases]
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-1, 1, size=(args.steps, n)).astype(np.float32) for *_, n in cases]
