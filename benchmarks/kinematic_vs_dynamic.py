@@ -19,20 +19,9 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
-from benchmarks.sweep import (
-    BackendError,
-    Cell,
-    add_backend_arguments,
-    aggregate,
-    check_backend_arguments,
-    finished_summary,
-    markdown,
-    plot_curves,
-    run_cells_from_args,
-    write_csv,
-)
+from benchmarks.sweep import (Cell, add_sweep_arguments, aggregate, check_backend_arguments, finished_cells, markdown,
+                              plot_curves, write_csv)
 
 TUTORIAL_SETUP = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
@@ -98,16 +87,11 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--models", nargs="+", default=["two_link", "three_link"])
     parser.add_argument("--modes", nargs="+", default=["kinematic", "position", "torque"])
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--jobs", type=int, default=None, help="cells at once (default: the core count)")
     parser.add_argument("--quick", action="store_true", help="3,000-step cells and 10 held-out goals: a smoke check")
     parser.add_argument("--no-tutorial-row", action="store_true", help="skip the tutorial-faithful comparison rows")
     parser.add_argument("--ablation", action="store_true",
                         help="add a row per fix: the tutorial-faithful setup with that one of our changes")
-    parser.add_argument("--out", default=None, help="sweep directory (default runs/kinematic_vs_dynamic[_quick])")
-    parser.add_argument("--table-only", action="store_true",
-                        help="train nothing: tabulate the finished cells and list the unfinished ones")
-    add_backend_arguments(parser)
+    add_sweep_arguments(parser, "runs/kinematic_vs_dynamic[_quick]")
     args = parser.parse_args(argv)
 
     out = check_backend_arguments(parser, args, "runs/kinematic_vs_dynamic" + ("_quick" if args.quick else ""))
@@ -115,28 +99,10 @@ def main(argv=None) -> int:
         parser.error("--ablation adds to the tutorial-faithful row: drop --no-tutorial-row")
     cells = cells_for(args.models, args.modes, args.seeds, args.quick, not args.no_tutorial_row, args.ablation)
     started = time.perf_counter()
-    failed = ""
-    if args.table_only:
-        found = [(c, finished_summary(c, out)) for c in cells]
-        missing = [c.name for c, summary in found if summary is None]
-        if len(missing) == len(cells):
-            print(f"no finished cells in {out}: run without --table-only first")
-            return 1
-        if missing:
-            print(f"{len(missing)} of {len(cells)} cells not finished, left out: {', '.join(missing)}\n")
-        cells = [c for c, summary in found if summary is not None]
-        summaries = [summary for _, summary in found if summary is not None]
-    else:
-        try:
-            result = run_cells_from_args(cells, args)
-        except BackendError as err:
-            parser.error(str(err))
-        if not result.cells:
-            print(f"no cell finished: {result.failure_line()}")
-            return 1
-        cells, summaries = result.cells, result.summaries
-        if result.failures:
-            failed = f"{result.failure_line()}; left out of the table, run again once fixed\n"
+    collected = finished_cells(cells, args, parser)
+    if collected is None:
+        return 1
+    cells, summaries, failed = collected
     table = aggregate(cells, summaries)
     text = markdown(table)
     (out / "table.md").write_text(text + "\n")

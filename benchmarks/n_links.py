@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.sweep import (BackendError, Cell, add_backend_arguments, aggregate, check_backend_arguments,
-                              finished_summary, markdown, plot_curves, run_cells_from_args, write_csv)
+from benchmarks.sweep import (Cell, add_sweep_arguments, aggregate, check_backend_arguments, finished_cells, markdown,
+                              plot_curves, write_csv)
 
 WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight"}
 QUICK_STEPS, QUICK_EPISODES = 2_000, 5
@@ -172,16 +172,11 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--links", type=int, nargs="+", default=list(range(2, 9)), choices=range(2, 9), metavar="N")
     parser.add_argument("--modes", nargs="+", default=["kinematic", "torque"], choices=["kinematic", "position", "torque"])
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--jobs", type=int, default=None, help="cells at once (default: the core count)")
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_STEPS:,}-step cells, {QUICK_EPISODES} held-out goals, one seed: a smoke check")
     parser.add_argument("--reference-episodes", type=int, default=None,
                         help="held-out goals for the DLS IK row (default 100; 10 with --quick)")
-    parser.add_argument("--out", default=None, help="sweep directory (default runs/n_links[_quick])")
-    parser.add_argument("--table-only", action="store_true",
-                        help="train nothing: tabulate the finished cells and list the unfinished ones")
-    add_backend_arguments(parser)
+    add_sweep_arguments(parser, "runs/n_links[_quick]")
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error("--seeds must be at least 1")
@@ -198,26 +193,10 @@ def main(argv=None) -> int:
     print(reference_markdown(reference) + "\n", flush=True)
 
     cells = cells_for(args.links, args.modes, seeds, args.quick)
-    if args.table_only:
-        found = [(c, finished_summary(c, out)) for c in cells]
-        missing = [c.name for c, summary in found if summary is None]
-        if missing:
-            print(f"{len(missing)} of {len(cells)} cells not finished, left out: {', '.join(missing)}\n")
-        cells = [c for c, summary in found if summary is not None]
-        summaries = [summary for _, summary in found if summary is not None]
-        if not cells:
-            print(f"no finished cells in {out}: run without --table-only first")
-            return 1
-    else:
-        try:
-            result = run_cells_from_args(cells, args)
-        except BackendError as err:
-            parser.error(str(err))
-        if result.failure_line():
-            print(result.failure_line())
-        cells, summaries = result.cells, result.summaries
-        if not cells:
-            return 1
+    collected = finished_cells(cells, args, parser)
+    if collected is None:
+        return 1
+    cells, summaries, failed = collected
     table = aggregate(cells, summaries)
     text = markdown(table)
     failures = failure_markdown(cells, failure_counts(cells, out, cells[0].eval_episodes))
@@ -226,9 +205,11 @@ def main(argv=None) -> int:
     plot(table, reference, out / "n_links.png")
     curves = plot_curves(cells, out)
     print(text + "\n\n" + failures)
+    if failed:
+        print(f"\n{failed}", end="")
     print(f"\n{len(cells)} cells in {(time.perf_counter() - started) / 60:.1f} min (cells already finished are "
           f"read back); wrote {out / 'table.md'}, {out / 'n_links.png'} and {len(curves)} curves")
-    return 0
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

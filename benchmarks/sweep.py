@@ -291,6 +291,42 @@ def run_cells_from_args(cells: list, args: argparse.Namespace, worker=None) -> S
                      address=args.address, gpus_per_cell=getattr(args, "gpus_per_cell", None) or 0.0)
 
 
+def add_sweep_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
+    """What every table script takes: --seeds, --jobs, --out, --table-only and the back-end's options."""
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--jobs", type=int, default=None, help="cells at once (default: the core count)")
+    parser.add_argument("--out", default=None, help=f"sweep directory (default {default_out})")
+    parser.add_argument("--table-only", action="store_true",
+                        help="train nothing: tabulate the finished cells and list the unfinished ones")
+    add_backend_arguments(parser)
+
+
+def finished_cells(cells: list, args: argparse.Namespace, parser: argparse.ArgumentParser):
+    """(cells, summaries, failed): the finished cells and their summaries, read back with
+    --table-only or else after running the unfinished ones on args' back-end, and a line
+    naming the failed cells ('' if none). None, after saying why, when no cell has finished."""
+    out = Path(args.storage)
+    if args.table_only:
+        found = [(c, finished_summary(c, out)) for c in cells]
+        missing = [c.name for c, summary in found if summary is None]
+        if len(missing) == len(cells):
+            print(f"no finished cells in {out}: run without --table-only first")
+            return None
+        if missing:
+            print(f"{len(missing)} of {len(cells)} cells not finished, left out: {', '.join(missing)}\n")
+        done = [(c, summary) for c, summary in found if summary is not None]
+        return [c for c, _ in done], [summary for _, summary in done], ""
+    try:
+        result = run_cells_from_args(cells, args)
+    except BackendError as err:
+        parser.error(str(err))
+    if not result.cells:
+        print(f"no cell finished: {result.failure_line()}")
+        return None
+    failed = f"{result.failure_line()}; left out of the table, run again once fixed\n" if result.failures else ""
+    return result.cells, result.summaries, failed
+
+
 # --- the table ----------------------------------------------------------------------------------------
 
 
