@@ -20,8 +20,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from benchmarks.sweep import (Cell, add_sweep_arguments, aggregate, check_backend_arguments, finished_cells, markdown,
-                              plot_curves, write_csv)
+from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
+                              write_table)
 
 TUTORIAL_SETUP = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
@@ -103,17 +103,9 @@ def main(argv=None) -> int:
     if collected is None:
         return 1
     cells, summaries, failed = collected
-    table = aggregate(cells, summaries)
-    text = markdown(table)
-    (out / "table.md").write_text(text + "\n")
-    write_csv(table, out / "table.csv")
-    curves = plot_curves(cells, out)
+    _, text, curves = write_table(cells, summaries, out)
     print(text)
-    if failed:
-        print(f"\n{failed}", end="")
-    print(f"\n{len(cells)} cells in {(time.perf_counter() - started) / 60:.1f} min (cells already finished are "
-          f"read back); wrote {out / 'table.md'}, {out / 'table.csv'} and {len(curves)} curves")
-    return 1 if failed else 0
+    return report_end(cells, failed, started, f"{out / 'table.md'}, {out / 'table.csv'} and {curves} curves")
 
 
 if __name__ == "__main__":

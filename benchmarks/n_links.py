@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.sweep import (Cell, add_sweep_arguments, aggregate, check_backend_arguments, finished_cells, markdown,
-                              plot_curves, write_csv)
+from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
+                              write_table)
 
 WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight"}
 QUICK_STEPS, QUICK_EPISODES = 2_000, 5
@@ -197,19 +197,11 @@ def main(argv=None) -> int:
     if collected is None:
         return 1
     cells, summaries, failed = collected
-    table = aggregate(cells, summaries)
-    text = markdown(table)
     failures = failure_markdown(cells, failure_counts(cells, out, cells[0].eval_episodes))
-    (out / "table.md").write_text(f"{text}\n\n{failures}\n\n{reference_markdown(reference)}\n")
-    write_csv(table, out / "table.csv")
+    table, text, curves = write_table(cells, summaries, out, f"{failures}\n\n{reference_markdown(reference)}")
     plot(table, reference, out / "n_links.png")
-    curves = plot_curves(cells, out)
     print(text + "\n\n" + failures)
-    if failed:
-        print(f"\n{failed}", end="")
-    print(f"\n{len(cells)} cells in {(time.perf_counter() - started) / 60:.1f} min (cells already finished are "
-          f"read back); wrote {out / 'table.md'}, {out / 'n_links.png'} and {len(curves)} curves")
-    return 1 if failed else 0
+    return report_end(cells, failed, started, f"{out / 'table.md'}, {out / 'n_links.png'} and {curves} curves")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import json
 import multiprocessing
 import os
 import sys
+import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -415,6 +416,25 @@ def markdown(table: list[dict]) -> str:
             f"{100 * r['final_distance_m']:.1f} | {to_80} ({r['reached_80pct']}) | {r['wall_time_s'] / 60:.1f} |"
         )
     return "\n".join(lines)
+
+
+def write_table(cells: list[Cell], summaries: list[dict], directory: Path, extra: str = "") -> tuple[list[dict], str, int]:
+    """Aggregate the cells and write table.md (the table, then `extra`), table.csv and a
+    learning curve per row into `directory`; returns the rows, the markdown and the curve count."""
+    table = aggregate(cells, summaries)
+    text = markdown(table)
+    (directory / "table.md").write_text(text + (f"\n\n{extra}" if extra else "") + "\n")
+    write_csv(table, directory / "table.csv")
+    return table, text, len(plot_curves(cells, directory))
+
+
+def report_end(cells: list, failed: str, started: float, wrote: str) -> int:
+    """The table scripts' last lines: the failed cells, the time, what was written; the exit status."""
+    if failed:
+        print(f"\n{failed}", end="")
+    print(f"\n{len(cells)} cells in {(time.perf_counter() - started) / 60:.1f} min (cells already finished are "
+          f"read back); wrote {wrote}")
+    return 1 if failed else 0
 
 
 def write_csv(table: list[dict], path: Path) -> None:

@@ -21,6 +21,7 @@ the bundled arms.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -151,17 +152,12 @@ def carried_inertia(model: mujoco.MjModel, names: list[str]) -> np.ndarray:
     return mass[dofs].sum(axis=1)
 
 
-_REFERENCE_INERTIA: float | None = None
-
-
+@functools.cache
 def reference_inertia() -> float:
     """What the bundled 3-link arm's shoulder carries: the most that the bundled
     numbers serve unscaled."""
-    global _REFERENCE_INERTIA
-    if _REFERENCE_INERTIA is None:
-        model = _unscaled_spec(3, np.full(3, LINK_LENGTH), "reference").compile()
-        _REFERENCE_INERTIA = float(carried_inertia(model, joint_names(3))[0])
-    return _REFERENCE_INERTIA
+    model = _unscaled_spec(3, np.full(3, LINK_LENGTH), "reference").compile()
+    return float(carried_inertia(model, joint_names(3))[0])
 
 
 def carried_inertia_scales(model: mujoco.MjModel, names: list[str]) -> np.ndarray:
@@ -194,9 +190,9 @@ def _round(value: float, figures: int = 3) -> float:
 def write_arm(path: str | Path, n_links: int, link_lengths=None, name: str | None = None) -> Path:
     """Write the generated arm as a self-contained MJCF file."""
     path = Path(path)
-    spec = arm_spec(n_links, link_lengths, name or path.stem)
-    spec.compile()
     lengths = check_link_lengths(n_links, link_lengths)
+    spec = arm_spec(n_links, lengths, name or path.stem)
+    spec.compile()  # to_xml writes what compiled
     header = (f"<!-- A planar {n_links}-link arm, links {' '.join(f'{x:g}' for x in lengths)} m, base at the origin, "
               f"written by `python -m arm_mj.generate --links {n_links}"
               f"{'' if link_lengths is None else ' --lengths ' + ' '.join(f'{x:g}' for x in lengths)}`. "
