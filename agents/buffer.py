@@ -23,14 +23,22 @@ class ReplayBatch(NamedTuple):
     """(B,) bool: the episode ended in a terminal state; the return stops here"""
     truncated: np.ndarray
     """(B,) bool: the episode was cut (time limit, divergence); the return goes on"""
+    discounts: np.ndarray | None = None
+    """(B,) float32: the discount of the bootstrap, gamma ** steps, where `rewards` sums more than one
+    step (n-step returns); None: one step, gamma"""
 
 
-_FIELDS = ReplayBatch._fields
+_FIELDS = ReplayBatch._fields[:-1]  # what the buffer stores; discounts are made at sampling
 
 
 class ReplayBuffer:
-    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed=None):
+    """`stride`: the rows one collection step adds (the number of envs of a vector env, added in
+    env order), so that the same env's next transition lies `stride` rows on; n-step sampling
+    follows it."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed=None, stride: int = 1):
         self.capacity = int(capacity)
+        self.stride = int(stride)
         self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.actions = np.zeros((capacity, act_dim), dtype=np.float32)
@@ -72,11 +80,30 @@ class ReplayBuffer:
         self.pos = int((self.pos + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
-    def sample(self, batch_size: int) -> ReplayBatch:
+    def sample(self, batch_size: int, n_step: int = 1, gamma: float = 1.0) -> ReplayBatch:
+        """Uniform rows; with n_step > 1 each row's reward is the discounted sum of up to n_step
+        rewards of the same env (D4PG's n-step return), cut after a termination or truncation and
+        at the newest row, with next_obs, terminated and discounts (gamma ** steps) of its last step."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = self.rng.integers(0, self.size, size=batch_size)
-        return ReplayBatch(*(getattr(self, name)[idx] for name in _FIELDS))
+        if n_step == 1:
+            return ReplayBatch(*(getattr(self, name)[idx] for name in _FIELDS))
+        # Rows written after each sampled one; the same env's k-th next row exists if k * stride <= newer.
+        newer = (self.pos - 1 - idx) % self.capacity
+        rewards = self.rewards[idx].astype(np.float64)
+        last = idx.copy()
+        steps = np.ones(batch_size, dtype=np.int64)
+        going = ~(self.terminated[idx] | self.truncated[idx])
+        for k in range(1, n_step):
+            going &= k * self.stride <= newer
+            row = (idx + k * self.stride) % self.capacity
+            rewards += np.where(going, gamma**k * self.rewards[row], 0.0)
+            last = np.where(going, row, last)
+            steps += going
+            going &= ~(self.terminated[row] | self.truncated[row])
+        return ReplayBatch(self.obs[idx], self.actions[idx], rewards.astype(np.float32), self.next_obs[last],
+                           self.terminated[last], self.truncated[last], (gamma**steps).astype(np.float32))
 
     def state_dict(self) -> dict:
         # Only the filled part is stored; torch tensors so torch.load(weights_only=True) works.

@@ -50,6 +50,9 @@ class DDPGConfig:
     updates_per_step: float = 0.0625
     """gradient updates per environment transition once learning has started (with a batch of
     envs, a fraction: e.g. 0.25 with 16 envs is 4 updates per batched step)"""
+    n_step: int = 1
+    """steps summed into each critic target before bootstrapping (n-step returns, as D4PG), cut at
+    episode ends; 1: the one-step target of DDPG"""
     policy_delay: int = 1
     """update actor and targets once every this many critic updates"""
     norm: str = "none"
@@ -125,11 +128,11 @@ _RANGES = {
     "tau": (0.0, 1.0, "a smoothing rate in [0, 1]"),
     "random_eps": (0.0, 1.0, "a probability in [0, 1]"),
 }
-_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay")
+_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
                  "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay")
+             "policy_delay", "n_step")
 
 
 def _check(cfg: DDPGConfig) -> None:

@@ -126,7 +126,7 @@ class DDPG:
     # --------------------------------------------------------------- learning
     def _to_tensors(self, batch: ReplayBatch) -> ReplayBatch:
         # as_tensor is a no-op for tensors already on the device.
-        return ReplayBatch(*(torch.as_tensor(v, device=self.device).float() for v in batch))
+        return ReplayBatch(*(None if v is None else torch.as_tensor(v, device=self.device).float() for v in batch))
 
     def _autocast(self):
         """bf16 matrix products where the config asks (the CPU's AMX units, a GPU's tensor
@@ -138,7 +138,8 @@ class DDPG:
 
     @torch.no_grad()
     def td_target(self, batch: ReplayBatch) -> torch.Tensor:
-        """y = r + gamma * (1 - terminated) * Q'(s', mu'(s')), shape (B,).
+        """y = r + gamma * (1 - terminated) * Q'(s', mu'(s')), shape (B,); gamma ** n for an n-step
+        return (the batch's discounts).
 
         Only terminations cut the bootstrap: a time-limit truncation is not a
         property of the state, so the value beyond it still counts.
@@ -150,7 +151,8 @@ class DDPG:
         not_done = 1.0 - b.terminated.view(-1)
         if self.config.bootstrap_terminations:
             not_done = torch.ones_like(not_done)
-        return b.rewards.view(-1) + self.config.gamma * not_done * next_q
+        discount = self.config.gamma if b.discounts is None else b.discounts.view(-1)
+        return b.rewards.view(-1) + discount * not_done * next_q
 
     def update(self, batch: ReplayBatch) -> dict[str, float]:
         cfg = self.config
@@ -173,6 +175,9 @@ class DDPG:
             if cfg.actor_lr_final is not None:
                 for group in self.actor_optim.param_groups:
                     group["lr"] = self.actor_lr()
+            # The actor's gradient flows through the critic, but the critic's own weight
+            # gradients would be discarded: freezing them skips a third of that backward pass.
+            self.critic.requires_grad_(False)
             with self._autocast():
                 action = self.actor(obs)
                 actor_q = self.critic(obs, action).float()
@@ -185,8 +190,7 @@ class DDPG:
                 actor_loss = actor_loss + cfg.action_l2 * scaled.pow(2).mean()
             self.actor_optim.zero_grad(set_to_none=True)
             actor_loss.backward()
-            # The actor step also left gradients in the critic; they are cleared
-            # by the next critic zero_grad and never applied.
+            self.critic.requires_grad_(True)
             if cfg.grad_clip > 0:
                 torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
             self.actor_optim.step()

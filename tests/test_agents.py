@@ -558,3 +558,73 @@ def test_buffer_add_batch_equals_adding_one_by_one():
     assert (a.pos, a.size) == (b.pos, b.size) == (2, 10)
     for x, y in zip(a.sample(6), b.sample(6)):
         np.testing.assert_array_equal(x, y)
+
+
+def _reference_n_step(ids, done, term, n, gamma, newest, stride):
+    """Walk each row's env forward by hand: rewards are id + 1, next_obs[:, 0] is id + 0.5."""
+    out = []
+    for i in ids:
+        ret, last, steps = i + 1.0, i, 1
+        for k in range(1, n):
+            nxt = i + k * stride
+            if done[last] or nxt > newest:
+                break
+            ret += gamma**k * (nxt + 1.0)
+            last, steps = nxt, steps + 1
+        out.append((ret, last + 0.5, term[last], gamma**steps))
+    return out
+
+
+@pytest.mark.parametrize("stride, capacity", [(1, 9), (2, 7), (3, 12)])
+def test_n_step_sampling_sums_the_same_env_s_rewards_and_stops_at_episode_ends(stride, capacity):
+    gamma, n, steps = 0.9, 3, 6
+    buf = ReplayBuffer(capacity, OBS_DIM, ACT_DIM, seed=1, stride=stride)
+    total = steps * stride
+    ids = np.arange(total)
+    term = (ids // stride == 2) & (ids % stride == 0)  # env 0 ends at step 2
+    trunc = (ids // stride == 3) & (ids % stride == stride - 1)  # the last env is cut at step 3
+    for s in range(steps):
+        rows = ids[s * stride:(s + 1) * stride]
+        obs = np.zeros((stride, OBS_DIM), np.float32)
+        obs[:, 0] = rows
+        buf.add_batch(obs, np.zeros((stride, ACT_DIM)), rows + 1.0, obs + 0.5, term[rows], trunc[rows])
+    batch = buf.sample(256, n_step=n, gamma=gamma)
+    sampled = batch.obs[:, 0].astype(int)
+    assert sampled.min() >= total - capacity  # only rows still in the buffer
+    ref = _reference_n_step(sampled, term | trunc, term, n, gamma, total - 1, stride)
+    np.testing.assert_allclose(batch.rewards, [r[0] for r in ref], rtol=1e-6)
+    np.testing.assert_array_equal(batch.next_obs[:, 0], [r[1] for r in ref])
+    np.testing.assert_array_equal(batch.terminated, [r[2] for r in ref])
+    np.testing.assert_allclose(batch.discounts, [r[3] for r in ref], rtol=1e-6)
+    assert {3} <= set(np.round(np.log(batch.discounts) / np.log(gamma)).astype(int))  # full 3-step rows occur
+    # one step: the stored rows as they are, and no discounts (the agent uses gamma)
+    one = buf.sample(64)
+    assert one.discounts is None
+    np.testing.assert_array_equal(one.rewards, one.obs[:, 0] + 1.0)
+
+
+def test_td_target_bootstraps_with_the_batch_s_discounts():
+    agent = make_agent(gamma=0.9, obs_norm=False)
+    batch = random_batch(4)._replace(terminated=np.zeros(4, bool),
+                                     discounts=np.array([0.9, 0.81, 0.729, 0.729], np.float32))
+    with torch.no_grad():
+        agent.critic_target.net[-1].bias.fill_(5.0)
+        s2 = torch.from_numpy(batch.next_obs)
+        q_next = agent.critic_target(s2, agent.actor_target(s2)).view(-1)
+    y = agent.td_target(batch)
+    expected = torch.from_numpy(batch.rewards) + torch.from_numpy(batch.discounts) * q_next
+    assert torch.allclose(y, expected)
+    assert not torch.allclose(y, agent.td_target(batch._replace(discounts=None)))
+
+
+def test_the_actor_step_adds_no_gradient_to_the_critic():
+    agent = make_agent(policy_delay=1, obs_norm=False)
+    twin = copy.deepcopy(agent)
+    batch = random_batch()
+    b = twin._to_tensors(batch)
+    loss = torch.nn.functional.mse_loss(twin.critic(b.obs, b.actions).view(-1), twin.td_target(batch))
+    loss.backward()
+    agent.update(batch)  # critic step, then actor step; the critic's .grad is the critic loss's alone
+    for mine, expected in zip(agent.critic.parameters(), twin.critic.parameters()):
+        assert torch.allclose(mine.grad, expected.grad, atol=1e-7)
+    assert all(p.requires_grad for p in agent.critic.parameters())

@@ -281,7 +281,7 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     obs_dim = obs_space.shape[0]
     agent = DDPG(obs_dim, act_space.low, act_space.high, agent_cfg, device=device, seed=seed)
     capacity = buffer_capacity or agent_cfg.buffer_size
-    buffer = ReplayBuffer(capacity, obs_dim, act_space.shape[0], seed=seed + 1)
+    buffer = ReplayBuffer(capacity, obs_dim, act_space.shape[0], seed=seed + 1, stride=env.num_envs if vector else 1)
 
     step, episode, wall_before, learning_before, eval_before = 0, 0, 0.0, 0.0, 0.0
     update_credit = 0.0  # updates owed: updates_per_step per transition, paid in whole updates
@@ -364,7 +364,7 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
         if step >= cfg.learning_starts:
             update_credit += cfg.updates_per_step * collector.num_envs
             while update_credit >= 1.0:
-                losses = agent.update(buffer.sample(cfg.batch_size))
+                losses = agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
                 update_credit -= 1.0
         if learning:
             learning_time += time.perf_counter() - step_started
