@@ -18,9 +18,10 @@ core (`python -c "while True: pass"`).
 
 time-to-success: wall time (evaluation excluded) until the held-out success
 (the same 100 goals) first reaches the threshold on the 2-link torque arm, for
-our defaults and for SB3 TD3 given the same networks (512-64), discount (0.9),
-Gaussian noise (0.2), tau (0.01), batch (1024), learning rate (1e-3), learning
-start, 16 envs and 4 gradient steps per vector step.
+our defaults and for SB3 TD3 given the same settings, read from DDPGConfig's
+defaults: networks (512-64), discount, Gaussian noise, tau, batch, learning
+rates, learning start, n-step return, 16 envs and the same gradient steps per
+vector step.
 """
 
 from __future__ import annotations
@@ -176,7 +177,7 @@ def _time_to_success_ours(budget: int, every: int, threshold: float, seed: int) 
 
     with tempfile.TemporaryDirectory() as out:
         train_agent(lambda: make_vector_env("two_link", "torque", 16), DDPGConfig(),
-                    HeldOutEvaluator(make_env("two_link", "torque"), 100), out,
+                    HeldOutEvaluator(make_env("two_link", "torque"), 100, lambda: make_env("two_link", "torque")), out,
                     Schedule.every(budget, every, 10**9), seed=seed, device="cpu", buffer_capacity=budget,
                     progress=False, on_evaluation=record)
     return curve
@@ -190,12 +191,19 @@ def _time_to_success_sb3(budget: int, every: int, threshold: float, seed: int) -
 
     import arm_mj  # noqa: F401
 
-    envs = make_vec_env(ENV_ID, n_envs=16, seed=seed)
+    from agents import DDPGConfig
+
+    cfg, num_envs = DDPGConfig(), 16
+    assert cfg.actor_lr == cfg.critic_lr and cfg.actor_hidden == cfg.critic_hidden  # SB3 takes one of each
+    envs = make_vec_env(ENV_ID, n_envs=num_envs, seed=seed)
     eval_env = gym.make(ENV_ID)
+    # One SB3 step is one step of all 16 envs; gradient_steps per step matches our updates per vector step.
     model = TD3(
-        "MlpPolicy", envs, learning_rate=1e-3, buffer_size=budget, learning_starts=2000, batch_size=1024,
-        tau=0.01, gamma=0.9, train_freq=1, gradient_steps=4, policy_kwargs=dict(net_arch=[512, 64]),
-        action_noise=NormalActionNoise(np.zeros(2), 0.2 * np.ones(2)), seed=seed, device="cpu", verbose=0,
+        "MlpPolicy", envs, learning_rate=cfg.actor_lr, buffer_size=budget, learning_starts=cfg.learning_starts,
+        batch_size=cfg.batch_size, tau=cfg.tau, gamma=cfg.gamma, train_freq=1,
+        gradient_steps=max(1, round(cfg.updates_per_step * num_envs)), n_steps=cfg.n_step,
+        policy_kwargs=dict(net_arch=list(cfg.actor_hidden)),
+        action_noise=NormalActionNoise(np.zeros(2), cfg.noise_sigma * np.ones(2)), seed=seed, device="cpu", verbose=0,
     )
     curve, trained = [], 0.0
     while model.num_timesteps < budget:

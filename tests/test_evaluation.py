@@ -65,3 +65,40 @@ def test_a_policy_pressing_the_elbow_on_its_stop_is_counted_as_ending_at_the_lim
         assert physics.joints_at_limit().tolist() == [False, False]
     finally:
         env.close()
+
+
+def _elementwise_policy(obs):
+    # Row by row and batched give the same bits: no matrix product to reorder sums.
+    return np.clip(3.0 * obs[..., 4:6] + 0.5 * np.sin(7.0 * obs[..., :2]), -1.0, 1.0).astype(np.float32)
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "torque"])
+def test_lockstep_episodes_are_the_one_at_a_time_episodes(mode):
+    from arm_mj.env.gym_env import make_env
+    from arm_mj.env.rollout import run_episodes
+    from arm_mj.run.heldout import HeldOutEvaluator, evaluate_batched
+
+    env = make_env("two_link", mode, max_episode_steps=40)
+    one_by_one = [run_episode(env, _elementwise_policy, EVAL_SEED + i) for i in range(10)]
+    envs = [make_env("two_link", mode, max_episode_steps=40) for _ in range(4)]  # 10 episodes in 3 waves
+    calls = []
+
+    def batch_policy(obs):
+        calls.append(len(obs))
+        return _elementwise_policy(obs)
+
+    assert run_episodes(envs, batch_policy, [EVAL_SEED + i for i in range(10)]) == one_by_one
+    assert max(calls) == 4 and len(calls) <= 3 * 40  # one call per lockstep step, never one per env
+    summary, results = evaluate_batched(envs, _elementwise_policy, episodes=10)
+    assert results == one_by_one and summary == summarize(one_by_one)
+
+    class Batched:
+        def __call__(self, obs):
+            raise AssertionError("an evaluator with spare envs acts in batches")
+
+        batch = staticmethod(_elementwise_policy)
+
+    evaluator = HeldOutEvaluator(env, 10, lambda: make_env("two_link", mode, max_episode_steps=40), width=5)
+    assert evaluator(Batched(), step=0) == summarize(one_by_one)
+    assert len(evaluator._spare_envs) == 4
+    evaluator.close()

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from arm_mj.env.rollout import EpisodeResult, run_episode
+from arm_mj.env.rollout import EpisodeResult, run_episode, run_episodes
 
 EVAL_SEED = 2_000_000_000
 """episode i of the held-out set is reset(seed=EVAL_SEED + i); training seeds stay far below"""
@@ -38,20 +38,37 @@ def evaluate(env, policy, episodes: int = 100, seed: int = EVAL_SEED) -> tuple[d
     return summarize(results), results
 
 
+def evaluate_batched(envs, batch_policy, episodes: int = 100, seed: int = EVAL_SEED) -> tuple[dict, list[EpisodeResult]]:
+    """The held-out set of `evaluate`, len(envs) episodes at a time with one batched policy call per step."""
+    results = run_episodes(envs, batch_policy, [seed + i for i in range(episodes)])
+    return summarize(results), results
+
+
 class HeldOutEvaluator:
     """The training loop's evaluator for an arm: the held-out set on its own env.
 
-    Stateless between calls (every evaluation replays the same seeds), so a
-    resumed run evaluates exactly as an uninterrupted one.
+    With `make_env` (a factory of more envs like `env`) and a policy that has a
+    `batch` method, the episodes run `width` at a time, one batched actor forward
+    per step: a 3-link run spent a quarter of its wall time in evaluations of one
+    episode at a time. Stateless between calls (every evaluation replays the same
+    seeds), so a resumed run evaluates exactly as an uninterrupted one.
     """
 
     fields = EVAL_FIELDS
 
-    def __init__(self, env, episodes: int = 100):
+    def __init__(self, env, episodes: int = 100, make_env=None, width: int = 100):
         self.env, self.episodes = env, episodes
+        self.make_env, self.width = make_env, max(1, min(width, episodes))
+        self._spare_envs: list = []
 
     def __call__(self, policy, step: int) -> dict:
-        summary, _ = evaluate(self.env, policy, self.episodes)
+        batch = getattr(policy, "batch", None)
+        if self.make_env is None or batch is None:
+            summary, _ = evaluate(self.env, policy, self.episodes)
+            return summary
+        while len(self._spare_envs) < self.width - 1:
+            self._spare_envs.append(self.make_env())
+        summary, _ = evaluate_batched([self.env, *self._spare_envs], batch, self.episodes)
         return summary
 
     def state_dict(self) -> dict:
@@ -61,4 +78,5 @@ class HeldOutEvaluator:
         pass
 
     def close(self) -> None:
-        self.env.close()
+        for env in (self.env, *self._spare_envs):
+            env.close()

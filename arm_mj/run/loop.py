@@ -22,6 +22,7 @@ import numpy as np
 from agents import DDPG, DDPGConfig, ReplayBuffer
 from agents.rng import get_rng_state, set_rng_state
 from arm_mj.run import checkpoint
+from arm_mj.run.policy import GreedyPolicy
 from arm_mj.run.rundir import RunLock, check_fresh
 
 EPISODE_FIELDS = ("episode", "step", "length", "return", "reward_per_step", "success", "final_distance")
@@ -342,7 +343,7 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     def run_evaluation() -> tuple[dict, bool]:
         nonlocal eval_time
         eval_started = time.perf_counter()
-        summary = evaluator(lambda o: agent.act(o, explore=False), step)
+        summary = evaluator(GreedyPolicy(agent), step)
         eval_time += time.perf_counter() - eval_started
         row = {"step": step, **{k: summary.get(k) for k in evaluator.fields}, "wall_time_s": round(wall(), 1)}
         eval_csv.append(row)

@@ -1,12 +1,28 @@
-"""A trained policy back from a checkpoint, with the env it was trained on."""
+"""The greedy policy of an agent, and a trained one back from a checkpoint with the env it was trained on."""
 
 from __future__ import annotations
+
+import numpy as np
 
 from agents import DDPG, DDPGConfig
 from arm_mj.env.gym_env import make_env
 from arm_mj.env.models import ModelError, load_arm
 from arm_mj.run import checkpoint
 from arm_mj.run.config import TrainConfig
+
+
+class GreedyPolicy:
+    """The agent's noiseless actions: called on one observation, or `batch` on (n, obs_dim)
+    for an evaluator that steps several envs at once."""
+
+    def __init__(self, agent: DDPG):
+        self.agent = agent
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.agent.act(obs, explore=False)
+
+    def batch(self, obs: np.ndarray) -> np.ndarray:
+        return self.agent.act_batch(obs, explore=False)
 
 
 def check_same_model(state: dict, cfg: TrainConfig, where) -> None:
@@ -38,4 +54,4 @@ def load_policy(checkpoint_path, device: str | None = "cpu"):
     agent = DDPG(state["obs_dim"], env.action_space.low, env.action_space.high,
                  DDPGConfig.from_dict(state["agent"]["config"]), device=device)
     agent.load_state_dict(state["agent"])
-    return (lambda obs: agent.act(obs, explore=False)), env, cfg
+    return GreedyPolicy(agent), env, cfg

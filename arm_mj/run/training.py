@@ -25,8 +25,8 @@ the others define the run"""
 class VideoEvaluator(HeldOutEvaluator):
     """The held-out evaluation, and a short clip of the greedy policy into videos/ after each one."""
 
-    def __init__(self, env, episodes: int, video_dir: Path):
-        super().__init__(env, episodes)
+    def __init__(self, env, episodes: int, video_dir: Path, make_env=None):
+        super().__init__(env, episodes, make_env)
         self.video_dir = video_dir
 
     def __call__(self, policy, step: int) -> dict:
@@ -75,8 +75,9 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
         env_factory = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
     else:
         env_factory = functools.partial(make_vector_env, cfg.model, cfg.mode, cfg.num_envs, **cfg.env_kwargs())
-    evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos") if cfg.video
-                 else HeldOutEvaluator(eval_env, cfg.eval_episodes))
+    make_eval_env = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
+    evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos", make_eval_env) if cfg.video
+                 else HeldOutEvaluator(eval_env, cfg.eval_episodes, make_eval_env))
     result = train_agent(
         env_factory, agent_cfg, evaluator, run_dir,
         Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
