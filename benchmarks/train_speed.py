@@ -7,8 +7,9 @@
     python -m benchmarks.train_speed all               # every table, in one run
 
 updates: samples/s of DDPG.update (one gradient step of critic and actor, soft
-target update) at the defaults (batch 1024, bf16 autocast where the CPU has
-AMX) against the eager fp32 batch-256 update of 0.1.0, and the ceiling the
+target update) at the defaults (batch 4096, bf16 autocast where the CPU has
+AMX) against the eager fp32 batch-256 update of 0.1.0 (its plain ReLUs and
+the critic's weight gradients in the actor step put back), and the ceiling the
 machine's own fp32 and bf16 matmul rates set for the same FLOPs, all in one
 process, 1 torch thread, round-robin repeats, medians.
 
@@ -42,10 +43,24 @@ OBS_DIM, ACT_DIM = 13, 2  # the 2-link torque arm's observation (with velocities
 
 # --- updates ------------------------------------------------------------------------------
 
-def _update_rate(cfg, buffer, seconds: float) -> float:
+def _as_in_0_1_0(agent) -> None:
+    """Undo what 0.5.0 changed inside the update, so the baseline row is the 0.1.0 update:
+    ReLUs that write a new tensor, and the actor step computing the critic's weight gradients."""
+    import torch
+
+    for net in (agent.actor, agent.critic, agent.actor_target, agent.critic_target):
+        for module in net.modules():
+            if isinstance(module, torch.nn.ReLU):
+                module.inplace = False
+    agent.critic.requires_grad_ = lambda requires_grad=True: agent.critic
+
+
+def _update_rate(cfg, buffer, seconds: float, legacy: bool = False) -> float:
     from agents import DDPG
 
     agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), cfg, device="cpu")
+    if legacy:
+        _as_in_0_1_0(agent)
     for _ in range(3):  # warm-up: allocator and oneDNN kernels
         agent.update(buffer.sample(cfg.batch_size))
     done, start = 0, time.perf_counter()
@@ -105,17 +120,18 @@ def updates(args) -> None:
     flops = _flops_per_sample(default)
     for _ in range(args.repeats):
         for name, cfg in rows.items():
-            rates[name].append(_update_rate(cfg, buffer, args.seconds))
+            rates[name].append(_update_rate(cfg, buffer, args.seconds, legacy=name.startswith("0.1.0")))
         limits["fp32 matmul limit"].append(_matmul_rate(torch.float32, default.batch_size, args.seconds) / flops)
         limits["bf16 matmul limit"].append(_matmul_rate(torch.bfloat16, default.batch_size, args.seconds) / flops)
-    base = statistics.median(rates["0.1.0: eager fp32, batch 256"])
+    base = rates["0.1.0: eager fp32, batch 256"]
     print(f"\nDDPG.update samples/s, 512-64 actor and critic, obs {OBS_DIM}, 1 torch thread, {args.repeats} "
-          f"round-robin repeats of {args.seconds:g} s, median; {flops / 1e6:.2f} MFLOP per sample\n")
+          f"round-robin repeats of {args.seconds:g} s, median; {flops / 1e6:.2f} MFLOP per sample; the ratio is "
+          f"the median of each round's ratio to that round's 0.1.0 update, as this machine's speed drifts\n")
     print("| update | samples/s | × 0.1.0 update |")
     print("|---|---:|---:|")
     for name, values in {**rates, **limits}.items():
-        median = statistics.median(values)
-        print(f"| {name} | {median:,.0f} | {median / base:.2f} |")
+        ratio = statistics.median(v / b for v, b in zip(values, base))
+        print(f"| {name} | {statistics.median(values):,.0f} | {ratio:.2f} |")
 
 
 # --- threads ------------------------------------------------------------------------------

@@ -10,17 +10,18 @@ from pathlib import Path
 from agents import DDPGConfig
 
 DEFAULT_STEPS = {
-    ("two_link", "kinematic"): 40_000,
-    ("two_link", "position"): 40_000,
-    ("two_link", "torque"): 40_000,
-    ("three_link", "kinematic"): 100_000,
-    ("three_link", "position"): 100_000,
-    ("three_link", "torque"): 100_000,
+    ("two_link", "kinematic"): 60_000,
+    ("two_link", "position"): 60_000,
+    ("two_link", "torque"): 60_000,
+    ("three_link", "kinematic"): 150_000,
+    ("three_link", "position"): 150_000,
+    ("three_link", "torque"): 150_000,
     **{(f"{word}_link", mode): 50_000 * (n - 1)
        for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
        for mode in ("kinematic", "position", "torque")},
 }
-"""the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches);
+"""the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches; the 2- and
+3-link curves were still rising at 0.4.0's 40k and 100k, and the faster update of 0.5.0 pays for more);
 50,000 steps per link beyond the first for the generated arms of 4 to 8 links"""
 
 MIN_EVAL_EVERY = 5_000
