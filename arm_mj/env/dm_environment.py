@@ -1,5 +1,8 @@
 """The dm_env environment over our physics and task, with the time limit counted
-in control steps, and the one construction both interfaces use."""
+in control steps, and the one construction both interfaces use.
+
+No batched form: dm_env's contract is one episode's TimeStep stream. N arms in
+one call are the Gymnasium vector env (arm_mj.env.vector), on the same task."""
 
 from __future__ import annotations
 
