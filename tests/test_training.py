@@ -203,8 +203,9 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
 def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_the_floor():
     from arm_mj.run.config import MIN_EVAL_EVERY, TrainConfig
 
-    assert TrainConfig(model="two_link", mode="kinematic").resolved().eval_every == 5_000  # 40k budget: the floor
-    assert TrainConfig(model="three_link", mode="torque").resolved().eval_every == 10_000  # 100k: a tenth
+    assert TrainConfig(model="two_link", mode="kinematic").resolved().eval_every == 6_000  # 60k budget: a tenth
+    assert TrainConfig(model="three_link", mode="torque").resolved().eval_every == 15_000  # 150k: a tenth
+    assert TrainConfig(model="two_link", mode="torque", total_steps=40_000).resolved().eval_every == 5_000  # the floor
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000).resolved().eval_every == MIN_EVAL_EVERY
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
 
