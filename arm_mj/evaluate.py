@@ -33,15 +33,14 @@ def main(argv=None) -> int:
     ignore_gl_setting()  # evaluation renders nothing: MUJOCO_GL is no concern of it
     from arm_mj.run.checkpoint import write_json
     from arm_mj.env.gym_env import make_env
-    from arm_mj.run.heldout import evaluate_batched
+    from arm_mj.run.heldout import HeldOutEvaluator
     from arm_mj.run.policy import load_policy
 
     policy, env, cfg = load_policy(args.checkpoint)
     # 100 envs in lockstep, one batched actor forward per step: the same episodes as one env at a time.
-    envs = [env, *(make_env(cfg.model, cfg.mode, **cfg.env_kwargs()) for _ in range(min(args.episodes, 100) - 1))]
-    summary, results = evaluate_batched(envs, policy.batch, args.episodes)
-    for e in envs:
-        e.close()
+    evaluator = HeldOutEvaluator(env, args.episodes, lambda: make_env(cfg.model, cfg.mode, **cfg.env_kwargs()))
+    summary, results = evaluator.run(policy)
+    evaluator.close()
     summary = {"checkpoint": str(args.checkpoint), "model": cfg.model, "mode": cfg.mode,
                "goal_mode": cfg.goal_mode, **summary}
     # Printed first: a write that fails must not lose the evaluation.

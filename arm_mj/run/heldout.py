@@ -62,14 +62,17 @@ class HeldOutEvaluator:
         self._spare_envs: list = []
 
     def __call__(self, policy, step: int) -> dict:
+        summary, _ = self.run(policy)
+        return summary
+
+    def run(self, policy) -> tuple[dict, list[EpisodeResult]]:
+        """(summary, per-episode results) of the held-out set."""
         batch = getattr(policy, "batch", None)
         if self.make_env is None or batch is None:
-            summary, _ = evaluate(self.env, policy, self.episodes)
-            return summary
+            return evaluate(self.env, policy, self.episodes)
         while len(self._spare_envs) < self.width - 1:
             self._spare_envs.append(self.make_env())
-        summary, _ = evaluate_batched([self.env, *self._spare_envs], batch, self.episodes)
-        return summary
+        return evaluate_batched([self.env, *self._spare_envs], batch, self.episodes)
 
     def state_dict(self) -> dict:
         return {}

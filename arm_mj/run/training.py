@@ -70,14 +70,14 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
 
     torch.set_num_threads(cfg.threads)
     arm = load_arm(cfg.model, cfg.mode)
-    eval_env = make_env(cfg.model, cfg.mode, **cfg.env_kwargs())
+    make_single_env = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
+    eval_env = make_single_env()
     if cfg.num_envs == 1:
-        env_factory = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
+        env_factory = make_single_env
     else:
         env_factory = functools.partial(make_vector_env, cfg.model, cfg.mode, cfg.num_envs, **cfg.env_kwargs())
-    make_eval_env = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
-    evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos", make_eval_env) if cfg.video
-                 else HeldOutEvaluator(eval_env, cfg.eval_episodes, make_eval_env))
+    evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos", make_single_env) if cfg.video
+                 else HeldOutEvaluator(eval_env, cfg.eval_episodes, make_single_env))
     result = train_agent(
         env_factory, agent_cfg, evaluator, run_dir,
         Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
