@@ -30,7 +30,7 @@ TUTORIAL_SETUP = (
 )
 """the tutorial's DDPG: no exploration noise, done never masked, learning once 30,000 transitions
 are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32; its cells leave out the
-kinematic mode's defaults, so both learning rates stay at DDPGConfig's 1e-3, with no decay"""
+plain command's agent defaults, so both learning rates stay at DDPGConfig's 1e-3, with no decay"""
 
 
 FIXES = (
@@ -39,7 +39,7 @@ FIXES = (
     ("+early-learning", ("learning_starts", "buffer_size")),
     ("+our-networks-batch", ("actor_hidden", "critic_hidden", "batch_size", "updates_per_step", "bf16")),
     ("+obs-norm", ("obs_norm",)),
-    ("+kinematic-defaults", ("actor_lr_final", "actor_lr_decay_updates", "random_eps")),
+    ("+actor-decay-random-eps", ("actor_lr_final", "actor_lr_decay_updates", "random_eps")),
 )
 """our changes to the tutorial's DDPG, as the config fields each one sets: an ablation row
 takes TUTORIAL_SETUP and sets one group to the plain command's kinematic-mode value"""

@@ -180,9 +180,9 @@ def _held_out_success(policy, env) -> float:
 
 
 def _time_to_success_ours(budget: int, every: int, threshold: float, seed: int) -> list[tuple[int, float, float]]:
-    from agents import DDPGConfig
     from arm_mj.env.gym_env import make_env, make_vector_env
     from arm_mj.run.heldout import HeldOutEvaluator
+    from arm_mj.run.config import default_agent_config
     from arm_mj.run.loop import Schedule, train_agent
 
     curve = []
@@ -193,7 +193,7 @@ def _time_to_success_ours(budget: int, every: int, threshold: float, seed: int) 
         return summary["success_rate"] >= threshold
 
     with tempfile.TemporaryDirectory() as out:
-        train_agent(lambda: make_vector_env("two_link", "torque", 16), DDPGConfig(),
+        train_agent(lambda: make_vector_env("two_link", "torque", 16), default_agent_config("torque"),
                     HeldOutEvaluator(make_env("two_link", "torque"), 100, lambda: make_env("two_link", "torque")), out,
                     Schedule.every(budget, every, 10**9), seed=seed, device="cpu", buffer_capacity=budget,
                     progress=False, on_evaluation=record)
@@ -208,9 +208,10 @@ def _time_to_success_sb3(budget: int, every: int, threshold: float, seed: int) -
 
     import arm_mj  # noqa: F401
 
-    from agents import DDPGConfig
+    from arm_mj.run.config import default_agent_config
 
-    cfg, num_envs = DDPGConfig(), 16
+    # SB3 takes one constant learning rate: ours decays the actor's, theirs keeps actor_lr.
+    cfg, num_envs = default_agent_config("torque"), 16
     assert cfg.actor_lr == cfg.critic_lr and cfg.actor_hidden == cfg.critic_hidden  # SB3 takes one of each
     envs = make_vec_env(ENV_ID, n_envs=num_envs, seed=seed)
     eval_env = gym.make(ENV_ID)
