@@ -42,7 +42,7 @@ class Cell:
     """DDPGConfig overrides as (name, value) pairs"""
     eval_episodes: int = 100
     mode_defaults: bool = True
-    """apply the plain command's per-mode agent defaults under `agent` (False: DDPGConfig's own)"""
+    """apply the plain command's agent defaults (default_agent_config) under `agent` (False: DDPGConfig's own)"""
     num_envs: int | None = None
     """arms stepped together (None: the plain command's default)"""
     checkpoint_every: int | None = None

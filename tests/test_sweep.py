@@ -120,3 +120,29 @@ def test_table_only_tabulates_finished_cells_and_names_the_rest(tmp_path, capsys
     assert "| two_link kinematic | 2 | 1,000 | 95% [90, 100] |" in (out / "table.md").read_text()
     assert not (out / "two_link-kinematic-s2").exists()  # nothing was trained
     assert main(["--models", "three_link", "--modes", "torque", "--out", str(out), "--table-only"]) == 1
+
+
+def test_a_finished_cell_trained_under_other_agent_settings_is_refused_not_tabulated(tmp_path, capsys):
+    import dataclasses
+
+    from benchmarks.kinematic_vs_dynamic import main
+    from benchmarks.sweep import StaleCellError, finished_summary
+
+    out = tmp_path / "sweep"
+    cell = Cell("two_link", "torque", 0)
+    run = out / cell.name
+    run.mkdir(parents=True)
+    (run / "summary.json").write_text(json.dumps(_summary(1.0, 800)))
+    agent = dataclasses.asdict(cell.agent_config())
+    (run / "config.json").write_text(json.dumps({"run": {}, "agent": agent}))
+    assert finished_summary(cell, out)["total_steps"] == 1000  # the same settings: read back
+    # As a cell of 0.5.0 reads today: the actor rate did not decay in the torque mode.
+    (run / "config.json").write_text(json.dumps({"run": {}, "agent": {**agent, "actor_lr_final": None}}))
+    with pytest.raises(StaleCellError, match=r"actor_lr_final None \(wanted 0\.0001\)"):
+        finished_summary(cell, out)
+    with pytest.raises(SystemExit):
+        main(["--models", "two_link", "--modes", "torque", "--seeds", "1", "--no-tutorial-row", "--out", str(out),
+              "--table-only"])
+    err = capsys.readouterr().err
+    assert "other agent settings" in err and "Give the table a new --out" in err and "Traceback" not in err
+    assert not (out / "table.md").exists()
