@@ -64,25 +64,25 @@ class Cell:
         return default_agent_config(self.mode, **overrides) if self.mode_defaults else DDPGConfig(**overrides)
 
 
-class StaleCellError(ValueError):
-    """A finished cell in the output directory trained with another agent config than the cell asks for."""
-
-
 def finished_summary(cell: Cell, directory: str | Path) -> dict | None:
     """The summary of a finished cell (its summary.json), None while it is unfinished.
 
     A cell trained under other agent settings (the defaults changed since, or another
-    command wrote the directory) raises StaleCellError rather than enter the table."""
+    command wrote the directory) raises RunMismatchError rather than enter the table, as
+    resuming a killed one does."""
+    from arm_mj.run.loop import RunMismatchError, config_changes
+
     run = Path(directory) / cell.name
     path = run / "summary.json"
     if not path.is_file():
         return None
-    wanted = json.loads(json.dumps(dataclasses.asdict(cell.agent_config())))
+    wanted = cell.agent_config().to_dict()
     stored = json.loads((run / "config.json").read_text()).get("agent") if (run / "config.json").is_file() else None
-    if stored is not None and stored != wanted:
-        differ = ", ".join(f"{k} {stored.get(k)!r} (wanted {v!r})" for k, v in wanted.items() if stored.get(k) != v)
-        raise StaleCellError(f"{run} was trained with other agent settings than this table's: {differ}. "
-                             f"Give the table a new --out, or remove {run} to retrain it.")
+    changed = config_changes(stored, wanted)
+    if changed:
+        differ = ", ".join(f"{k} {stored.get(k)!r} (wanted {wanted.get(k)!r})" for k in changed)
+        raise RunMismatchError(f"{run} was trained with other agent settings than this table's: {differ}. "
+                               f"Give the table a new --out, or remove {run} to retrain it.")
     return json.loads(path.read_text())
 
 
@@ -322,9 +322,11 @@ def finished_cells(cells: list, args: argparse.Namespace, parser: argparse.Argum
     """(cells, summaries, failed): the finished cells and their summaries, read back with
     --table-only or else after running the unfinished ones on args' back-end, and a line
     naming the failed cells ('' if none). None, after saying why, when no cell has finished."""
+    from arm_mj.run.loop import RunMismatchError
+
     try:
         return _finished_cells(cells, args, parser)
-    except StaleCellError as err:
+    except RunMismatchError as err:
         parser.error(str(err))
 
 

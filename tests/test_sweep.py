@@ -123,22 +123,21 @@ def test_table_only_tabulates_finished_cells_and_names_the_rest(tmp_path, capsys
 
 
 def test_a_finished_cell_trained_under_other_agent_settings_is_refused_not_tabulated(tmp_path, capsys):
-    import dataclasses
-
+    from arm_mj.run.loop import RunMismatchError
     from benchmarks.kinematic_vs_dynamic import main
-    from benchmarks.sweep import StaleCellError, finished_summary
+    from benchmarks.sweep import finished_summary
 
     out = tmp_path / "sweep"
     cell = Cell("two_link", "torque", 0)
     run = out / cell.name
     run.mkdir(parents=True)
     (run / "summary.json").write_text(json.dumps(_summary(1.0, 800)))
-    agent = dataclasses.asdict(cell.agent_config())
+    agent = cell.agent_config().to_dict()
     (run / "config.json").write_text(json.dumps({"run": {}, "agent": agent}))
     assert finished_summary(cell, out)["total_steps"] == 1000  # the same settings: read back
     # As a cell of 0.5.0 reads today: the actor rate did not decay in the torque mode.
     (run / "config.json").write_text(json.dumps({"run": {}, "agent": {**agent, "actor_lr_final": None}}))
-    with pytest.raises(StaleCellError, match=r"actor_lr_final None \(wanted 0\.0001\)"):
+    with pytest.raises(RunMismatchError, match=r"actor_lr_final None \(wanted 0\.0001\)"):
         finished_summary(cell, out)
     with pytest.raises(SystemExit):
         main(["--models", "two_link", "--modes", "torque", "--seeds", "1", "--no-tutorial-row", "--out", str(out),
