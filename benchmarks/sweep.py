@@ -77,7 +77,13 @@ def finished_summary(cell: Cell, directory: str | Path) -> dict | None:
     if not path.is_file():
         return None
     wanted = cell.agent_config().to_dict()
-    stored = json.loads((run / "config.json").read_text()).get("agent") if (run / "config.json").is_file() else None
+    stored = None
+    if (run / "config.json").is_file():
+        try:
+            stored = json.loads((run / "config.json").read_text())["agent"]
+        except (ValueError, KeyError, TypeError):
+            raise RunMismatchError(f"{run / 'config.json'} is not a run's config (unreadable, or no agent settings): "
+                                   f"remove {run} to retrain it.") from None
     changed = config_changes(stored, wanted)
     if changed:
         differ = ", ".join(f"{k} {stored.get(k)!r} (wanted {wanted.get(k)!r})" for k in changed)

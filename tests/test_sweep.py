@@ -145,3 +145,6 @@ def test_a_finished_cell_trained_under_other_agent_settings_is_refused_not_tabul
     err = capsys.readouterr().err
     assert "other agent settings" in err and "Give the table a new --out" in err and "Traceback" not in err
     assert not (out / "table.md").exists()
+    (run / "config.json").write_text('{"run": {}, "agent": {"gamma"')  # cut short
+    with pytest.raises(RunMismatchError, match="is not a run's config"):
+        finished_summary(cell, out)
