@@ -330,16 +330,15 @@ def finished_cells(cells: list, args: argparse.Namespace, parser: argparse.Argum
     naming the failed cells ('' if none). None, after saying why, when no cell has finished."""
     from arm_mj.run.loop import RunMismatchError
 
-    try:
-        return _finished_cells(cells, args, parser)
-    except RunMismatchError as err:
-        parser.error(str(err))
-
-
-def _finished_cells(cells: list, args: argparse.Namespace, parser: argparse.ArgumentParser):
     out = Path(args.storage)
+    try:
+        if args.table_only:
+            found = [(c, finished_summary(c, out)) for c in cells]
+        else:
+            result = run_cells_from_args(cells, args)
+    except (BackendError, RunMismatchError) as err:
+        parser.error(str(err))
     if args.table_only:
-        found = [(c, finished_summary(c, out)) for c in cells]
         missing = [c.name for c, summary in found if summary is None]
         if len(missing) == len(cells):
             print(f"no finished cells in {out}: run without --table-only first")
@@ -348,10 +347,6 @@ def _finished_cells(cells: list, args: argparse.Namespace, parser: argparse.Argu
             print(f"{len(missing)} of {len(cells)} cells not finished, left out: {', '.join(missing)}\n")
         done = [(c, summary) for c, summary in found if summary is not None]
         return [c for c, _ in done], [summary for _, summary in done], ""
-    try:
-        result = run_cells_from_args(cells, args)
-    except BackendError as err:
-        parser.error(str(err))
     if not result.cells:
         print(f"no cell finished: {result.failure_line()}")
         return None
