@@ -45,6 +45,10 @@ class DDPGConfig:
     """exploration noise std after the decay"""
     random_eps: float = 0.0
     """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's random_eps"""
+    random_repeat_max: int = 1
+    """longest run of steps one uniform exploring action is held: 1 holds each for a single step (HER); above 1 draws
+    each run's length from a zeta(2) distribution cut at this value, as temporally-extended epsilon-greedy (Dabney et
+    al., 2021), so an arm pressing a folded joint on its stop tries a whole unfolding rather than one step of it"""
     ou_theta: float = 0.15
     """mean-reversion rate of the Ornstein-Uhlenbeck noise"""
     updates_per_step: float = 0.0625
@@ -128,11 +132,11 @@ _RANGES = {
     "tau": (0.0, 1.0, "a smoothing rate in [0, 1]"),
     "random_eps": (0.0, 1.0, "a probability in [0, 1]"),
 }
-_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step")
+_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "random_repeat_max")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
                  "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay", "n_step")
+             "policy_delay", "n_step", "random_repeat_max")
 
 
 def _check(cfg: DDPGConfig) -> None:
