@@ -685,3 +685,30 @@ def test_a_stored_config_without_a_newer_field_matches_its_default():
     del stored["random_repeat_max"]  # written before the field existed
     assert config_changes(stored, DDPGConfig().to_dict()) == []
     assert config_changes(stored, DDPGConfig(random_repeat_max=4).to_dict()) == ["random_repeat_max"]
+
+
+def _pre_tanh(agent, obs):
+    with torch.no_grad():
+        return agent.actor.net(torch.from_numpy(obs)).numpy()
+
+
+@pytest.mark.parametrize("weight", [0.0, 1.0])
+def test_saturation_l2_pulls_only_the_pre_tanh_outputs_past_the_knee_back(weight):
+    from agents.ddpg import SATURATION_KNEE
+
+    batch = random_batch()
+    agent = _flat_critic_agent(saturation_l2=weight)
+    actor_out = [m for m in agent.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        actor_out.bias.copy_(torch.tensor([6.0, 0.5][:ACT_DIM]))  # one output saturated, one in range
+    before = _pre_tanh(agent, batch.obs)
+    for _ in range(200):
+        agent.update(batch)
+    after = _pre_tanh(agent, batch.obs)
+    if weight == 0.0:
+        np.testing.assert_array_equal(after, before)  # a flat critic and no penalty: nothing moves
+    else:
+        assert np.all(np.abs(after[:, 0]) < np.abs(before[:, 0]))
+        assert np.abs(after[:, 0]).max() < SATURATION_KNEE + 0.5
+        # Inside the knee no pull: only the shared hidden layers, moved for output 0, shift output 1.
+        assert np.abs(after[:, 1] - before[:, 1]).max() < 0.02 * np.abs(after[:, 0] - before[:, 0]).min()
