@@ -45,10 +45,6 @@ class DDPGConfig:
     """exploration noise std after the decay"""
     random_eps: float = 0.0
     """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's random_eps"""
-    random_repeat_max: int = 1
-    """longest run of steps one uniform exploring action is held: 1 holds each for a single step (HER); above 1 draws
-    each run's length from a zeta(2) distribution cut at this value, as temporally-extended epsilon-greedy (Dabney et
-    al., 2021), so an arm pressing a folded joint on its stop tries a whole unfolding rather than one step of it"""
     ou_theta: float = 0.15
     """mean-reversion rate of the Ornstein-Uhlenbeck noise"""
     updates_per_step: float = 0.0625
@@ -71,10 +67,6 @@ class DDPGConfig:
     """max gradient norm for actor and critic (0 = off)"""
     action_l2: float = 0.0
     """weight of mean((action / half range)^2) added to the actor loss (0 = off), as in HER's action_l2"""
-    saturation_l2: float = 0.0
-    """weight of mean(relu(|u| - 2)^2) on the actor's pre-tanh outputs u, added to its loss (0 = off): a policy
-    saturated far past tanh(2) = 0.96 gets no gradient from the critic, so an arm pressing a joint on its stop stays
-    pressed even where the critic says to let go; the penalty keeps u near the knee, where tanh' is 0.07"""
     bf16: bool | None = None
     """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX, a CUDA GPU)"""
 
@@ -136,11 +128,11 @@ _RANGES = {
     "tau": (0.0, 1.0, "a smoothing rate in [0, 1]"),
     "random_eps": (0.0, 1.0, "a probability in [0, 1]"),
 }
-_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "random_repeat_max")
+_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
-                 "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2", "saturation_l2")
+                 "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay", "n_step", "random_repeat_max")
+             "policy_delay", "n_step")
 
 
 def _check(cfg: DDPGConfig) -> None:

@@ -13,9 +13,6 @@ from .networks import Actor, Critic, ObsNormalizer
 from .noise import make_noise
 from .rng import get_rng_state, set_rng_state
 
-SATURATION_KNEE = 2.0
-"""pre-tanh magnitude beyond which saturation_l2 pulls back: tanh(2) = 0.96 of the full action, tanh'(2) = 0.07"""
-
 
 def bf16_is_fast(device: torch.device) -> bool:
     """Whether bf16 matrix products beat fp32 on `device`: a CUDA GPU with bf16 support, or a
@@ -76,9 +73,6 @@ class DDPG:
         self.rng = np.random.default_rng(rng_seed)
         self.num_updates = 0
         self._last_actor_loss = float("nan")
-        # Per env of a batch: steps left of the uniform action it is holding, and that action.
-        self._repeat_left = np.zeros(0, dtype=np.int64)
-        self._repeat_action = np.zeros((0, self.act_dim), dtype=np.float32)
 
     # ----------------------------------------------------------------- acting
     def random_action(self) -> np.ndarray:
@@ -101,9 +95,7 @@ class DDPG:
             half_range = (self.action_high - self.action_low) / 2.0
             action = action + self.noise.batch(n) * half_range
             eps = self.config.random_eps
-            if eps > 0 and self.config.random_repeat_max > 1:
-                action = self._held_random_actions(action, eps)
-            elif eps > 0:
+            if eps > 0:
                 uniform = self.rng.random(n) < eps
                 action[uniform] = self.random_actions(int(uniform.sum()))
         return np.clip(action, self.action_low, self.action_high).astype(np.float32)
@@ -122,39 +114,14 @@ class DDPG:
             # Gaussian noise around a saturated action never tries the other side,
             # e.g. unfolding a joint that presses on its limit; uniform actions do.
             eps = self.config.random_eps
-            if eps > 0 and self.config.random_repeat_max > 1:
-                action = self._held_random_actions(action[None], eps)[0]
-            elif eps > 0 and self.rng.random() < eps:
+            if eps > 0 and self.rng.random() < eps:
                 return self.random_action()
         return np.clip(action, self.action_low, self.action_high).astype(np.float32)
 
-    def _held_random_actions(self, action: np.ndarray, eps: float) -> np.ndarray:
-        """`action` (n, act_dim) with each env that holds a uniform action given it; an env
-        holding none starts one with chance `eps`, held for a zeta(2) number of steps."""
-        n = action.shape[0]
-        if self._repeat_left.shape[0] != n:
-            self._repeat_left = np.zeros(n, dtype=np.int64)
-            self._repeat_action = np.zeros((n, self.act_dim), dtype=np.float32)
-        start = (self._repeat_left == 0) & (self.rng.random(n) < eps)
-        count = int(start.sum())
-        if count:
-            lengths = np.arange(1, self.config.random_repeat_max + 1)
-            weights = 1.0 / lengths.astype(float) ** 2
-            self._repeat_action[start] = self.random_actions(count)
-            self._repeat_left[start] = self.rng.choice(lengths, size=count, p=weights / weights.sum())
-        holding = self._repeat_left > 0
-        action[holding] = self._repeat_action[holding]
-        self._repeat_left[holding] -= 1
-        return action
-
     def reset_noise(self, envs: np.ndarray | None = None) -> None:
-        """Call at the start of every episode (matters for OU noise and held uniform actions);
-        `envs`: the rows of a batch whose episodes start (None: all)."""
+        """Call at the start of every episode (matters for OU noise); `envs`: the rows of
+        a batch whose episodes start (None: all)."""
         self.noise.reset(envs)
-        if envs is None:
-            self._repeat_left[:] = 0
-        elif self._repeat_left.shape[0]:
-            self._repeat_left[envs] = 0
 
     # --------------------------------------------------------------- learning
     def _to_tensors(self, batch: ReplayBatch) -> ReplayBatch:
@@ -212,14 +179,10 @@ class DDPG:
             # gradients would be discarded: freezing them skips a third of that backward pass.
             self.critic.requires_grad_(False)
             with self._autocast():
-                pre_tanh = self.actor.net(obs)
-                action = self.actor.squash(pre_tanh)
+                action = self.actor(obs)
                 actor_q = self.critic(obs, action).float()
             actor_loss = -actor_q.mean()
             action = action.float()
-            if cfg.saturation_l2 > 0:
-                over = (pre_tanh.float().abs() - SATURATION_KNEE).clamp(min=0.0)
-                actor_loss = actor_loss + cfg.saturation_l2 * over.pow(2).mean()
             if cfg.action_l2 > 0:
                 # Pulls the policy towards zero where the critic is flat, so an arm
                 # whose zero action means "stay" stops chattering on the goal.
@@ -276,7 +239,6 @@ class DDPG:
             "noise": self.noise.state_dict(),
             "rng": get_rng_state(self.rng),
             "num_updates": self.num_updates,
-            "random_repeat": {"left": self._repeat_left.tolist(), "action": self._repeat_action.tolist()},
             "last_actor_loss": self._last_actor_loss,
             "config": self.config.to_dict(),
         }
@@ -292,7 +254,4 @@ class DDPG:
         self.noise.load_state_dict(state["noise"])
         set_rng_state(self.rng, state["rng"])
         self.num_updates = int(state["num_updates"])
-        held = state.get("random_repeat", {"left": [], "action": []})  # absent before 0.7.0: none held
-        self._repeat_left = np.asarray(held["left"], dtype=np.int64)
-        self._repeat_action = np.asarray(held["action"], dtype=np.float32).reshape(-1, self.act_dim)
         self._last_actor_loss = float(state.get("last_actor_loss", float("nan")))

@@ -630,85 +630,11 @@ def test_the_actor_step_adds_no_gradient_to_the_critic():
     assert all(p.requires_grad for p in agent.critic.parameters())
 
 
-def _runs(column: np.ndarray) -> list[int]:
-    """Lengths of the runs of equal consecutive values in `column`."""
-    change = np.flatnonzero(np.diff(column) != 0)
-    return np.diff(np.concatenate([[-1], change, [len(column) - 1]])).tolist()
-
-
-def test_held_uniform_actions_repeat_for_zeta_distributed_runs():
-    agent = make_agent(random_eps=1.0, random_repeat_max=5, noise="none")
-    obs = np.zeros((3, OBS_DIM), np.float32)
-    acts = np.array([agent.act_batch(obs, explore=True) for _ in range(6000)])  # (steps, envs, act)
-    lengths = [n for env in range(3) for n in _runs(acts[:, env, 0])]
-    assert min(lengths) >= 1 and max(lengths) == 5
-    # Every step of a run holds the whole action vector, not one joint of it.
-    for env in range(3):
-        np.testing.assert_array_equal(np.diff(acts[:, env, 0]) == 0, np.all(np.diff(acts[:, env], axis=0) == 0, axis=1))
-    weights = 1.0 / np.arange(1, 6) ** 2
-    expected_mean = (np.arange(1, 6) * weights).sum() / weights.sum()  # 1.56
-    assert np.mean(lengths) == pytest.approx(expected_mean, rel=0.05)
-    span = HIGH - LOW
-    np.testing.assert_allclose(acts.reshape(-1, ACT_DIM).std(0), span / np.sqrt(12), rtol=0.06)
-
-
-def test_held_uniform_actions_start_at_rate_eps_and_end_with_the_episode():
-    agent = make_agent(random_eps=0.2, random_repeat_max=8, noise="none")
-    obs = np.zeros((1, OBS_DIM), np.float32)
-    greedy = agent.act_batch(obs, explore=False)[0]
-    held = np.array([np.any(agent.act_batch(obs, explore=True)[0] != greedy) for _ in range(8000)])
-    weights = 1.0 / np.arange(1, 9) ** 2
-    mean_run = (np.arange(1, 9) * weights).sum() / weights.sum()
-    # A run starts with chance eps on each step that holds none, so (1 - eps) / eps free steps
-    # on average lie between runs of mean length L: a share of eps L / (eps L + 1 - eps).
-    assert held.mean() == pytest.approx(0.2 * mean_run / (0.2 * mean_run + 0.8), abs=0.02)
-    agent._repeat_left[:] = 4  # mid-run; a new episode drops the held action
-    agent.reset_noise(np.array([0]))
-    assert agent._repeat_left.tolist() == [0]
-
-
-def test_held_uniform_actions_resume_exactly_from_a_state_dict():
-    first = make_agent(random_eps=0.5, random_repeat_max=10)
-    obs = np.random.default_rng(0).standard_normal((4, OBS_DIM)).astype(np.float32)
-    for _ in range(7):
-        first.act_batch(obs, explore=True)
-    second = make_agent(seed=9, random_eps=0.5, random_repeat_max=10)
-    second.load_state_dict(first.state_dict())
-    for _ in range(20):
-        np.testing.assert_array_equal(first.act_batch(obs, explore=True), second.act_batch(obs, explore=True))
-
-
 def test_a_stored_config_without_a_newer_field_matches_its_default():
     from arm_mj.run.loop import config_changes
 
     stored = DDPGConfig().to_dict()
-    del stored["random_repeat_max"]  # written before the field existed
+    del stored["n_step"]  # as if written before the field existed
     assert config_changes(stored, DDPGConfig().to_dict()) == []
-    assert config_changes(stored, DDPGConfig(random_repeat_max=4).to_dict()) == ["random_repeat_max"]
+    assert config_changes(stored, DDPGConfig(n_step=3).to_dict()) == ["n_step"]
 
-
-def _pre_tanh(agent, obs):
-    with torch.no_grad():
-        return agent.actor.net(torch.from_numpy(obs)).numpy()
-
-
-@pytest.mark.parametrize("weight", [0.0, 1.0])
-def test_saturation_l2_pulls_only_the_pre_tanh_outputs_past_the_knee_back(weight):
-    from agents.ddpg import SATURATION_KNEE
-
-    batch = random_batch()
-    agent = _flat_critic_agent(saturation_l2=weight)
-    actor_out = [m for m in agent.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
-    with torch.no_grad():
-        actor_out.bias.copy_(torch.tensor([6.0, 0.5][:ACT_DIM]))  # one output saturated, one in range
-    before = _pre_tanh(agent, batch.obs)
-    for _ in range(200):
-        agent.update(batch)
-    after = _pre_tanh(agent, batch.obs)
-    if weight == 0.0:
-        np.testing.assert_array_equal(after, before)  # a flat critic and no penalty: nothing moves
-    else:
-        assert np.all(np.abs(after[:, 0]) < np.abs(before[:, 0]))
-        assert np.abs(after[:, 0]).max() < SATURATION_KNEE + 0.5
-        # Inside the knee no pull: only the shared hidden layers, moved for output 0, shift output 1.
-        assert np.abs(after[:, 1] - before[:, 1]).max() < 0.02 * np.abs(after[:, 0] - before[:, 0]).min()

@@ -166,21 +166,20 @@ def test_train_video_flag_writes_a_clip_at_each_evaluation(tmp_path):
     assert iio.imread(clips[0]).shape[1:] == (240, 320, 3)
 
 
-def test_every_mode_trains_with_one_agent_config_the_decay_and_uniform_steps_included():
+def test_every_mode_decays_the_actor_rate_and_only_the_kinematic_one_adds_uniform_steps():
     import dataclasses
 
     from agents import DDPGConfig
     from arm_mj.run.config import default_agent_config
 
-    configs = {mode: default_agent_config(mode) for mode in ("kinematic", "position", "torque")}
-    assert configs["kinematic"] == configs["position"] == configs["torque"]
-    cfg = configs["torque"]
-    assert (cfg.actor_lr, cfg.actor_lr_final, cfg.actor_lr_decay_updates, cfg.random_eps) == (1e-3, 1e-4, 3_750, 0.1)
-    assert cfg.random_repeat_max == 1  # held uniform actions did not help (RESULTS 0.7.0): off
-    assert dataclasses.replace(cfg, actor_lr_final=None, actor_lr_decay_updates=0, random_eps=0.0) == DDPGConfig()
+    for mode in ("kinematic", "position", "torque"):
+        cfg = default_agent_config(mode)
+        assert (cfg.actor_lr, cfg.actor_lr_final, cfg.actor_lr_decay_updates) == (1e-3, 1e-4, 3_750), mode
+    assert default_agent_config("kinematic").random_eps == 0.1
     assert default_agent_config("kinematic", actor_lr_final=3e-4).actor_lr_final == 3e-4
+    for mode in ("position", "torque"):
+        assert dataclasses.replace(default_agent_config(mode), actor_lr_final=None, actor_lr_decay_updates=0) == DDPGConfig()
     assert default_agent_config("torque", actor_lr_final=None).actor_lr_final is None  # the user can switch it off
-    assert default_agent_config("position", random_eps=0.0).random_eps == 0.0
 
 
 @pytest.mark.parametrize("extra, expected", [((), 1e-4), (("--actor-lr-final", "0.0005"), 5e-4)])

@@ -28,23 +28,25 @@ MIN_EVAL_EVERY = 5_000
 """floor on the default evaluation interval: one held-out evaluation costs up to
 100 x 200 greedy steps, so a tenth of a tiny budget would spend the run evaluating"""
 
-AGENT_DEFAULTS: dict = {"actor_lr_final": 1e-4, "actor_lr_decay_updates": 3_750, "random_eps": 0.1}
-"""DDPGConfig fields the plain command sets in every mode, under any the user gives.
+AGENT_DEFAULTS: dict = {"actor_lr_final": 1e-4, "actor_lr_decay_updates": 3_750}
+"""DDPGConfig fields the plain command sets in every mode, under any the user gives. An actor
+that keeps chasing a flat critic on the goal chatters off it: its rate decays to the DDPG paper's
+1e-4 over 3,750 updates (60,000 transitions at the default replay ratio, one update of 4,096
+samples per 16 transitions). Made for the kinematic arm in 0.2.0; in 0.6.0 the 3-link position
+seed that never held a goal and the 2-link torque seed below its bar had the same chatter, and
+the table with the decay in every mode is benchmarks/RESULTS.md, "0.6.0"."""
 
-- An actor that keeps chasing a flat critic on the goal chatters off it: its rate decays to the DDPG
-  paper's 1e-4 over 3,750 updates (60,000 transitions at the default replay ratio, one update of 4,096
-  samples per 16 transitions). Made for the kinematic arm in 0.2.0; in every mode since 0.6.0, where
-  a 3-link position seed that never held a goal and a 2-link torque seed below its bar had the same chatter.
-- A policy pressing a folded joint on its stop never sees what unfolding does, as Gaussian noise around
-  a saturated action stays on that side: one exploring step in ten is uniform (HER's random_eps). Made
-  for the kinematic arm in 0.2.0; in every mode since 0.7.0, where it lifted a 4-link torque seed from
-  77.8 to 84.8 % and a 3-link torque seed from 89.0 to 90.6 % on 500 goals, with fewer joint-stop failures.
-
-benchmarks/RESULTS.md, "0.6.0" and "0.7.0", has the tables."""
-
-MODE_AGENT_DEFAULTS: dict[str, dict] = {}
-"""DDPGConfig fields the plain command sets for one actuator mode, over AGENT_DEFAULTS and under any
-the user gives: none since 0.7.0, where the kinematic mode's last setting of its own joined the others"""
+MODE_AGENT_DEFAULTS: dict[str, dict] = {
+    # A policy pressing a folded joint of the kinematic arm on its stop never
+    # sees what unfolding does, as Gaussian noise around a saturated action
+    # stays on that side: one exploring step in ten is uniform
+    # (benchmarks/RESULTS.md, "The kinematic arm"). Not in the dynamic modes:
+    # there it lifted the 3- and 4-link torque seeds tried, but a 2-link torque
+    # seed that reaches 99 % without it learned to chatter on the goal's edge
+    # and held none (RESULTS, "0.7.0").
+    "kinematic": {"random_eps": 0.1},
+}
+"""DDPGConfig fields the plain command sets for one actuator mode, over AGENT_DEFAULTS and under any the user gives"""
 
 
 def default_agent_config(mode: str, **overrides) -> DDPGConfig:
