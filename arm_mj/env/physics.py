@@ -102,8 +102,13 @@ class ArmPhysics(dm_mujoco.Physics):
 
     def joints_at_limit(self, tolerance: float = 0.01) -> np.ndarray:
         """(n,) bool: each limited joint within `tolerance` rad of one of its stops."""
+        return self.joint_limit_sides(tolerance) != 0
+
+    def joint_limit_sides(self, tolerance: float = 0.01) -> np.ndarray:
+        """(n,) -1 for a limited joint within `tolerance` rad of its lower stop, +1 of its upper, else 0."""
         angles = self.joint_angles()
-        return ~self._unlimited & ((angles <= self._low + tolerance) | (angles >= self._high - tolerance))
+        sides = np.where(angles <= self._low + tolerance, -1, np.where(angles >= self._high - tolerance, 1, 0))
+        return np.where(self._unlimited, 0, sides)
 
     def finger(self) -> np.ndarray:
         return self._site_xpos[self._finger, :2] - self.base

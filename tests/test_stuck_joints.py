@@ -1,0 +1,54 @@
+"""benchmarks/stuck_joints: the actor and critic at the states where a policy presses a joint on its stop."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from agents import DDPG, DDPGConfig
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "torque"])
+def test_an_actor_saturated_on_the_elbow_is_reported_pressing_it_into_its_stop(mode):
+    from arm_mj.env.gym_env import make_env
+    from benchmarks.stuck_joints import stuck_joints
+
+    env = make_env("two_link", mode)
+    try:
+        agent = DDPG(env.observation_space.shape[0], env.action_space.low, env.action_space.high,
+                     DDPGConfig(actor_hidden=(8,), critic_hidden=(8,), obs_norm=False), device="cpu")
+        final = [m for m in agent.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+        with torch.no_grad():  # the elbow's output at u = -6 whatever the state: folded onto its lower stop
+            final.weight.zero_()
+            final.bias.copy_(torch.tensor([0.0, -6.0]))
+        found = stuck_joints(agent, env, episodes=4)
+    finally:
+        env.close()
+    assert [s.goal for s in found] == [0, 1, 2, 3] and all(s.joint == 1 for s in found)
+    assert all(s.presses for s in found)
+    np.testing.assert_allclose([s.pre_tanh for s in found], -6.0, atol=1e-5)
+    # Staying put costs the distance every step, for ever: reward / (1 - gamma) with gamma 0.9.
+    assert all(s.stay_value < 0 for s in found)
+    assert all(np.isfinite(s.dq_press) and np.isfinite(s.q) for s in found)
+
+
+def test_the_cli_reads_a_checkpoint_and_prints_a_row_per_stuck_joint(tmp_path, capsys):
+    from benchmarks import stuck_joints
+
+    out = tmp_path / "run"
+    tiny = ["--actor-hidden", "32", "--critic-hidden", "32", "--batch-size", "32", "--learning-starts", "100",
+            "--eval-episodes", "2", "--no-progress", "--num-envs", "1"]
+    result = subprocess.run([sys.executable, "-m", "arm_mj.train", "--model", "two_link", "--mode", "kinematic",
+                             "--total-steps", "200", "--eval-every", "200", "--out", str(out), *tiny],
+                            env=dict(os.environ, OMP_NUM_THREADS="1"), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert stuck_joints.main(["--checkpoint", str(out), "--episodes", "3"]) == 0
+    printed = capsys.readouterr().out
+    rows = [line for line in printed.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    if rows:
+        assert f"{len(rows)} stuck joints on" in printed
+    else:
+        assert "no goal of 3 was missed with a joint on its stop" in printed
