@@ -56,6 +56,12 @@ class Cell:
     def name(self) -> str:
         return f"{self.row.replace(' ', '-')}-s{self.seed}"
 
+    def budget(self) -> int:
+        """The steps this cell trains for: its own total_steps, else the plain command's budget."""
+        from arm_mj.run.config import TrainConfig
+
+        return TrainConfig(model=self.model, mode=self.mode, total_steps=self.total_steps).resolved().total_steps
+
     def agent_config(self):
         from agents import DDPGConfig
         from arm_mj.run.config import default_agent_config
@@ -69,7 +75,10 @@ def finished_summary(cell: Cell, directory: str | Path) -> dict | None:
 
     A cell trained under other agent settings (the defaults changed since, or another
     command wrote the directory) raises RunMismatchError rather than enter the table, as
-    resuming a killed one does."""
+    resuming a killed one does, and so does one trained for more steps than the cell's
+    budget. One trained for fewer (the default budget grew since) is unfinished: the sweep
+    resumes it to the budget, which trains what a fresh run would (the actor's rate decays
+    by updates, not by the budget); its evaluations up to the old budget keep their spacing."""
     from agents import DDPGConfig
     from arm_mj.run.loop import RunMismatchError, config_changes
 
@@ -91,7 +100,16 @@ def finished_summary(cell: Cell, directory: str | Path) -> dict | None:
         differ = ", ".join(f"{k} {stored.get(k)!r} (wanted {wanted.get(k)!r})" for k in changed)
         raise RunMismatchError(f"{run} was trained with other agent settings than this table's: {differ}. "
                                f"Give the table a new --out, or remove {run} to retrain it.")
-    return json.loads(path.read_text())
+    summary = json.loads(path.read_text())
+    # The budget the run was asked for: its steps overshoot it up to the next whole batched step.
+    trained = summary.get("config", {}).get("train", {}).get("total_steps", summary.get("total_steps"))
+    wanted_steps = cell.budget()
+    if trained is not None and trained < wanted_steps:
+        return None  # a shorter budget than the table's (the defaults grew since): unfinished, resumed to it
+    if trained is not None and trained > wanted_steps:
+        raise RunMismatchError(f"{run} was trained for {trained:,} steps, more than the {wanted_steps:,} this table "
+                               f"asks for. Give the table a new --out, or remove {run} to retrain it.")
+    return summary
 
 
 def _run_cell(args) -> dict:

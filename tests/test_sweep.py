@@ -1,5 +1,6 @@
 """The benchmark table code on tiny budgets: intervals, aggregation, resume, failures."""
 
+import csv
 import json
 
 import numpy as np
@@ -112,12 +113,12 @@ def test_table_only_tabulates_finished_cells_and_names_the_rest(tmp_path, capsys
     out = tmp_path / "sweep"
     for name, success in (("two_link-kinematic-s0", 1.0), ("two_link-kinematic-s1", 0.9)):
         (out / name).mkdir(parents=True)
-        (out / name / "summary.json").write_text(json.dumps(_summary(success, 800)))
+        (out / name / "summary.json").write_text(json.dumps(_summary(success, 800, steps=60_000)))
     args = ["--models", "two_link", "--modes", "kinematic", "--seeds", "3", "--no-tutorial-row", "--out", str(out)]
     assert main([*args, "--table-only"]) == 0
     printed = capsys.readouterr().out
     assert "1 of 3 cells not finished, left out: two_link-kinematic-s2" in printed
-    assert "| two_link kinematic | 2 | 1,000 | 95% [90, 100] |" in (out / "table.md").read_text()
+    assert "| two_link kinematic | 2 | 60,000 | 95% [90, 100] |" in (out / "table.md").read_text()
     assert not (out / "two_link-kinematic-s2").exists()  # nothing was trained
     assert main(["--models", "three_link", "--modes", "torque", "--out", str(out), "--table-only"]) == 1
 
@@ -131,10 +132,10 @@ def test_a_finished_cell_trained_under_other_agent_settings_is_refused_not_tabul
     cell = Cell("two_link", "torque", 0)
     run = out / cell.name
     run.mkdir(parents=True)
-    (run / "summary.json").write_text(json.dumps(_summary(1.0, 800)))
+    (run / "summary.json").write_text(json.dumps(_summary(1.0, 800, steps=60_000)))
     agent = cell.agent_config().to_dict()
     (run / "config.json").write_text(json.dumps({"run": {}, "agent": agent}))
-    assert finished_summary(cell, out)["total_steps"] == 1000  # the same settings: read back
+    assert finished_summary(cell, out)["total_steps"] == 60_000  # the same settings and budget: read back
     # As a cell of 0.5.0 reads today: the actor rate did not decay in the torque mode.
     (run / "config.json").write_text(json.dumps({"run": {}, "agent": {**agent, "actor_lr_final": None}}))
     with pytest.raises(RunMismatchError, match=r"actor_lr_final None \(wanted 0\.0001\)"):
@@ -148,3 +149,20 @@ def test_a_finished_cell_trained_under_other_agent_settings_is_refused_not_tabul
     (run / "config.json").write_text('{"run": {}, "agent": {"gamma"')  # cut short
     with pytest.raises(RunMismatchError, match="is not a run's config"):
         finished_summary(cell, out)
+
+
+def test_a_finished_cell_of_a_shorter_budget_is_resumed_to_the_table_s_and_a_longer_one_refused(tmp_path):
+    from arm_mj.run.loop import RunMismatchError
+    from benchmarks.sweep import finished_summary
+
+    cells = [Cell("two_link", "kinematic", 0, total_steps=steps, agent=TINY_AGENT, eval_episodes=2) for steps in (200, 400)]
+    run = tmp_path / cells[0].name
+    run_cells(cells[:1], tmp_path, jobs=1)
+    assert finished_summary(cells[0], tmp_path)["total_steps"] == 208  # 13 steps of 16 arms
+    assert finished_summary(cells[1], tmp_path) is None  # the budget grew: unfinished
+    longer = run_cells(cells[1:], tmp_path, jobs=1)
+    assert longer.failures == [] and longer.summaries[0]["total_steps"] == 400
+    steps = [int(r["step"]) for r in csv.DictReader(open(run / "eval.csv"))]
+    assert steps[0] <= 208 < steps[-1] == 400  # one run, extended: its 208-step evaluation kept
+    with pytest.raises(RunMismatchError, match="trained for 400 steps, more than the 200"):
+        finished_summary(cells[0], tmp_path)

@@ -16,13 +16,15 @@ DEFAULT_STEPS = {
     ("three_link", "kinematic"): 150_000,
     ("three_link", "position"): 150_000,
     ("three_link", "torque"): 150_000,
-    **{(f"{word}_link", mode): 50_000 * (n - 1)
+    **{(f"{word}_link", mode): 100_000 * (n - 1)
        for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
        for mode in ("kinematic", "position", "torque")},
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches; the 2- and
 3-link curves were still rising at 0.4.0's 40k and 100k, and the faster update of 0.5.0 pays for more);
-50,000 steps per link beyond the first for the generated arms of 4 to 8 links"""
+100,000 steps per link beyond the first for the generated arms of 4 to 8 links: at 0.4.0's 50,000 the
+4-link curves were still rising, and from 150k to 300k steps a seed went from 69.4 to 83.0 % held-out
+success (kinematic) and from 77.8 to 88.6 % (torque; RESULTS, "0.7.0")"""
 
 MIN_EVAL_EVERY = 5_000
 """floor on the default evaluation interval: one held-out evaluation costs up to
