@@ -43,21 +43,27 @@ class StuckJoint:
 
 def stuck_joints(agent, env, episodes: int) -> list[StuckJoint]:
     """The stuck joints of `agent`'s greedy policy over the first `episodes` held-out goals of `env`."""
+    from arm_mj.env.rollout import run_episode
+
     physics = env.unwrapped.physics
     found = []
+    last = {}
+
+    def keep_last(_env, obs, info):
+        last["obs"], last["info"] = obs, info
+
     for goal in range(episodes):
-        obs, info = env.reset(seed=EVAL_SEED + goal)
-        terminated = truncated = False
-        reward = 0.0
-        while not (terminated or truncated):
-            obs, reward, terminated, truncated, info = env.step(agent.act(obs, explore=False))
+        result = run_episode(env, lambda o: agent.act(o, explore=False), seed=EVAL_SEED + goal, on_step=keep_last)
         sides = physics.joint_limit_sides()
-        if info["is_success"] or not sides.any():
+        if result.success or not sides.any():
             continue
-        obs_t = agent._norm(torch.as_tensor(obs[None], dtype=torch.float32, device=agent.device))
+        # The reward is exactly the sum of its reward_* terms (arm_mj.env.gym_env).
+        reward = sum(v for k, v in last["info"].items() if k.startswith("reward_"))
+        obs_t = agent._norm(torch.as_tensor(last["obs"][None], dtype=torch.float32, device=agent.device))
         with torch.no_grad():
             pre_tanh = agent.actor.net(obs_t)[0].cpu().numpy()
-        action = torch.as_tensor(agent.act(obs, explore=False)[None], device=agent.device).requires_grad_(True)
+            greedy = agent.actor(obs_t)
+        action = greedy.clone().requires_grad_(True)
         q = agent.critic(obs_t, action).sum()
         (grad,) = torch.autograd.grad(q, action)
         for j in np.flatnonzero(sides):
