@@ -55,6 +55,9 @@ class DDPGConfig:
     episode ends; 1: the one-step target of DDPG"""
     policy_delay: int = 1
     """update actor and targets once every this many critic updates"""
+    twin_critic: bool = False
+    """clipped double Q (TD3, Fujimoto et al. 2018): a second critic, the TD target from the smaller
+    of the two target critics' values, the actor following the first; an option, not DDPG"""
     norm: str = "none"
     """normalisation after each hidden linear layer: one of none, layer, batch"""
     obs_norm: bool = True

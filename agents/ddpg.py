@@ -48,23 +48,26 @@ class DDPG:
             self.actor = Actor(obs_dim, self.action_low, self.action_high,
                                cfg.actor_hidden, cfg.norm)
             self.critic = Critic(obs_dim, self.act_dim, cfg.critic_hidden, cfg.norm)
+            # Drawn after the first two, so a seed's actor and critic do not depend on the option.
+            self.critic2 = Critic(obs_dim, self.act_dim, cfg.critic_hidden, cfg.norm) if cfg.twin_critic else None
         # Identity until enabled: with obs_norm off the statistics never move from (0, 1)
         # and the clip at 5 std is far outside normalised observations.
         self.obs_norm = ObsNormalizer(obs_dim).to(self.device)
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
-        for net in (self.actor, self.critic, self.actor_target, self.critic_target):
-            net.to(self.device)
-        # Targets only ever run inference; eval mode makes batch norm use the
-        # (soft-updated) running statistics instead of the current batch.
-        self.actor_target.eval()
-        self.critic_target.eval()
-        for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
-            p.requires_grad_(False)
+        self.critic2_target = copy.deepcopy(self.critic2)
+        for online, target in self._target_pairs():
+            online.to(self.device)
+            target.to(self.device)
+            # Targets only ever run inference; eval mode makes batch norm use the
+            # (soft-updated) running statistics instead of the current batch.
+            target.eval()
+            target.requires_grad_(False)
 
         self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
-        # Weight decay on the critic only, as in the DDPG paper.
-        self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr,
+        # Weight decay on the critic only, as in the DDPG paper. Adam is per parameter, so one
+        # optimiser over both twin critics steps each as its own optimiser would.
+        self.critic_optim = torch.optim.Adam(self._critic_parameters(), lr=cfg.critic_lr,
                                              weight_decay=cfg.weight_decay)
 
         self.bf16 = bf16_is_fast(self.device) if cfg.bf16 is None else cfg.bf16
@@ -73,6 +76,18 @@ class DDPG:
         self.rng = np.random.default_rng(rng_seed)
         self.num_updates = 0
         self._last_actor_loss = float("nan")
+
+    def _critics(self) -> list:
+        return [self.critic] if self.critic2 is None else [self.critic, self.critic2]
+
+    def _critic_parameters(self) -> list:
+        return [p for critic in self._critics() for p in critic.parameters()]
+
+    def _target_pairs(self) -> list:
+        pairs = [(self.actor, self.actor_target), (self.critic, self.critic_target)]
+        if self.critic2 is not None:
+            pairs.append((self.critic2, self.critic2_target))
+        return pairs
 
     # ----------------------------------------------------------------- acting
     def random_action(self) -> np.ndarray:
@@ -147,7 +162,10 @@ class DDPG:
         b = self._to_tensors(batch)
         next_obs = self._norm(b.next_obs)
         with self._autocast():
-            next_q = self.critic_target(next_obs, self.actor_target(next_obs)).view(-1).float()
+            next_action = self.actor_target(next_obs)
+            next_q = self.critic_target(next_obs, next_action).view(-1).float()
+            if self.critic2_target is not None:
+                next_q = torch.minimum(next_q, self.critic2_target(next_obs, next_action).view(-1).float())
         not_done = 1.0 - b.terminated.view(-1)
         if self.config.bootstrap_terminations:
             not_done = torch.ones_like(not_done)
@@ -163,12 +181,14 @@ class DDPG:
         target = self.td_target(b)
         obs = self._norm(b.obs)
         with self._autocast():
-            q = self.critic(obs, b.actions).view(-1).float()
-        critic_loss = F.mse_loss(q, target)
+            qs = [critic(obs, b.actions).view(-1).float() for critic in self._critics()]
+        q = qs[0]
+        critic_loss = sum(F.mse_loss(qi, target) for qi in qs)
         self.critic_optim.zero_grad(set_to_none=True)
         critic_loss.backward()
         if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.grad_clip)
+            for critic in self._critics():
+                torch.nn.utils.clip_grad_norm_(critic.parameters(), cfg.grad_clip)
         self.critic_optim.step()
 
         if self.num_updates % cfg.policy_delay == 0:
@@ -217,8 +237,7 @@ class DDPG:
     @torch.no_grad()
     def soft_update(self, tau: float) -> None:
         """target = tau * online + (1 - tau) * target, for parameters and float buffers."""
-        for online, target in ((self.actor, self.actor_target),
-                               (self.critic, self.critic_target)):
+        for online, target in self._target_pairs():
             # Float buffers (batch norm running stats) follow the same rule; integer
             # ones (num_batches_tracked) are bookkeeping and are left alone.
             src = [t for t in (*online.parameters(), *online.buffers()) if t.is_floating_point()]
@@ -241,6 +260,8 @@ class DDPG:
             "num_updates": self.num_updates,
             "last_actor_loss": self._last_actor_loss,
             "config": self.config.to_dict(),
+            **({} if self.critic2 is None else {"critic2": self.critic2.state_dict(),
+                                                "critic2_target": self.critic2_target.state_dict()}),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -248,6 +269,9 @@ class DDPG:
         self.critic.load_state_dict(state["critic"])
         self.actor_target.load_state_dict(state["actor_target"])
         self.critic_target.load_state_dict(state["critic_target"])
+        if self.critic2 is not None:
+            self.critic2.load_state_dict(state["critic2"])
+            self.critic2_target.load_state_dict(state["critic2_target"])
         self.actor_optim.load_state_dict(state["actor_optim"])
         self.critic_optim.load_state_dict(state["critic_optim"])
         self.obs_norm.load_state_dict(state["obs_norm"])

@@ -638,3 +638,42 @@ def test_a_stored_config_without_a_newer_field_matches_its_default():
     assert config_changes(stored, DDPGConfig().to_dict()) == []
     assert config_changes(stored, DDPGConfig(n_step=3).to_dict()) == ["n_step"]
 
+
+
+def test_twin_critic_target_is_the_smaller_target_value_and_both_critics_learn():
+    plain, twin = make_agent(seed=3), make_agent(seed=3, twin_critic=True)
+    # The option adds a critic and leaves the seed's actor and first critic as they were.
+    for a, b in ((plain.actor, twin.actor), (plain.critic, twin.critic)):
+        for p, q in zip(a.parameters(), b.parameters()):
+            assert torch.equal(p, q)
+    assert plain.critic2 is None and twin.critic2 is not None
+    batch = random_batch(8)
+    with torch.no_grad():
+        twin.critic_target.net[-1].bias.fill_(2.0)
+        twin.critic2_target.net[-1].bias.fill_(-1.0)  # the second is clearly the smaller
+        s2 = torch.from_numpy(batch.next_obs)
+        a2 = twin.actor_target(s2)
+        q1 = twin.critic_target(s2, a2).view(-1)
+        q2 = twin.critic2_target(s2, a2).view(-1)
+    assert torch.all(q2 < q1)
+    expected = (torch.from_numpy(batch.rewards)
+                + 0.9 * (1 - torch.from_numpy(batch.terminated).float()) * torch.minimum(q1, q2))
+    torch.testing.assert_close(twin.td_target(batch), expected)
+
+    before = [copy.deepcopy(c.state_dict()) for c in (twin.critic, twin.critic2)]
+    twin.update(batch)
+    for old, critic in zip(before, (twin.critic, twin.critic2)):
+        assert any(not torch.equal(v, critic.state_dict()[k]) for k, v in old.items())
+
+
+def test_twin_critic_checkpoint_roundtrip_gives_the_same_next_update():
+    agent = make_agent(twin_critic=True)
+    for i in range(4):
+        agent.update(random_batch(seed=i))
+    state = roundtrip(agent.state_dict())
+    assert {"critic2", "critic2_target"} <= set(state)
+    restored = make_agent(seed=9, twin_critic=True)
+    restored.load_state_dict(state)
+    batch = random_batch(seed=11)
+    assert agent.update(batch) == restored.update(batch)
+    assert "critic2" not in make_agent().state_dict()
