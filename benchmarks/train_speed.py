@@ -114,6 +114,8 @@ def updates(args) -> None:
         "fp32, batch 1024": DDPGConfig(batch_size=1024, bf16=False),
         f"defaults: batch {default.batch_size}, bf16 {bf16_is_fast(torch.device('cpu')) if default.bf16 is None else default.bf16}": default,
         "bf16, batch 4096": DDPGConfig(batch_size=4096, bf16=True),
+        # The option that helped the kinematic arm in 0.8.0, and what it costs.
+        "the defaults with layer norm (--norm layer)": DDPGConfig(norm="layer"),
         "0.1.0's update at the defaults (plain ReLUs, critic weight gradients)": default,
     }
     rates = {name: [] for name in rows}
