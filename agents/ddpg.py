@@ -183,7 +183,9 @@ class DDPG:
         with self._autocast():
             qs = [critic(obs, b.actions).view(-1).float() for critic in self._critics()]
         q = qs[0]
-        critic_loss = sum(F.mse_loss(qi, target) for qi in qs)
+        critic_loss = F.mse_loss(q, target)
+        for q2 in qs[1:]:  # the twin critic, if any, learns the same target
+            critic_loss = critic_loss + F.mse_loss(q2, target)
         self.critic_optim.zero_grad(set_to_none=True)
         critic_loss.backward()
         if cfg.grad_clip > 0:
