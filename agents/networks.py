@@ -7,6 +7,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from . import fused
+
 FINAL_INIT = 3e-3
 """final layers start near zero so initial actions and Q values are small (DDPG paper)"""
 
@@ -21,7 +23,33 @@ def _norm_layer(kind: str, width: int) -> nn.Module:
     raise ValueError(f"norm must be none, layer or batch, got {kind!r}")
 
 
-def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, norm: str = "none") -> nn.Sequential:
+class MLP(nn.Sequential):
+    """(Linear, norm, ReLU) per hidden layer, then a Linear: a plain Sequential (its state-dict
+    keys too), whose forward under CPU bf16 autocast and without norm layers runs each Linear
+    and its ReLU as one fused kernel (agents/fused.py) with the same numbers."""
+
+    fuse_cpu_bf16 = True
+    """use the fused kernel where it applies (False: the plain Sequential forward)"""
+
+    def _linears_if_fusable(self) -> list[nn.Linear] | None:
+        """The Linears, if the layers are Linear (Identity) ReLU ... Linear and nothing else."""
+        layers = [m for m in self if not isinstance(m, nn.Identity)]
+        linears, relus = layers[0::2], layers[1::2]
+        if (len(layers) % 2 == 1 and all(type(m) is nn.Linear for m in linears)
+                and all(type(m) is nn.ReLU for m in relus)):
+            return linears
+        return None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        linears = self._linears_if_fusable() if self.fuse_cpu_bf16 and fused.applies(x) else None
+        if linears is None:
+            return super().forward(x)
+        for i, linear in enumerate(linears):
+            x = fused.linear_bf16(x, linear, relu=i < len(linears) - 1)
+        return x
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, norm: str = "none") -> MLP:
     layers: list[nn.Module] = []
     for width in hidden:
         # In place: the same gradients (ReLU backward reads its output), and 1.25x the update
@@ -32,7 +60,7 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, norm: str = "none") ->
     nn.init.uniform_(final.weight, -FINAL_INIT, FINAL_INIT)
     nn.init.uniform_(final.bias, -FINAL_INIT, FINAL_INIT)
     layers.append(final)
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 class Actor(nn.Module):

@@ -43,11 +43,22 @@ OBS_DIM, ACT_DIM = 13, 2  # the 2-link torque arm's observation (with velocities
 
 # --- updates ------------------------------------------------------------------------------
 
+def _unfused(agent) -> None:
+    """Undo 0.9.0's change: each Linear and ReLU as separate ops (autocast's addmm, then the ReLU)."""
+    from agents.networks import MLP
+
+    for net in (agent.actor, agent.critic, agent.actor_target, agent.critic_target):
+        for module in net.modules():
+            if isinstance(module, MLP):
+                module.fuse_cpu_bf16 = False
+
+
 def _as_in_0_1_0(agent) -> None:
-    """Undo what 0.5.0 changed inside the update, so the baseline row is the 0.1.0 update:
+    """Undo what 0.5.0 and 0.9.0 changed inside the update, so the baseline row is the 0.1.0 update:
     ReLUs that write a new tensor, and the actor step computing the critic's weight gradients."""
     import torch
 
+    _unfused(agent)
     for net in (agent.actor, agent.critic, agent.actor_target, agent.critic_target):
         for module in net.modules():
             if isinstance(module, torch.nn.ReLU):
@@ -55,12 +66,14 @@ def _as_in_0_1_0(agent) -> None:
     agent.critic.requires_grad_ = lambda requires_grad=True: agent.critic
 
 
-def _update_rate(cfg, buffer, seconds: float, legacy: bool = False) -> float:
+def _update_rate(cfg, buffer, seconds: float, legacy: bool = False, unfused: bool = False) -> float:
     from agents import DDPG
 
     agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), cfg, device="cpu")
     if legacy:
         _as_in_0_1_0(agent)
+    if unfused:
+        _unfused(agent)
     for _ in range(3):  # warm-up: allocator and oneDNN kernels
         agent.update(buffer.sample(cfg.batch_size))
     done, start = 0, time.perf_counter()
@@ -117,13 +130,15 @@ def updates(args) -> None:
         # The option that helped the kinematic arm in 0.8.0, and what it costs.
         "the defaults with layer norm (--norm layer)": DDPGConfig(norm="layer"),
         "0.1.0's update at the defaults (plain ReLUs, critic weight gradients)": default,
+        "0.8.0's update at the defaults (linear and ReLU unfused)": default,
     }
     rates = {name: [] for name in rows}
     limits = {"fp32 matmul limit": [], "bf16 matmul limit": []}
     flops = _flops_per_sample(default)
     for _ in range(args.repeats):
         for name, cfg in rows.items():
-            rates[name].append(_update_rate(cfg, buffer, args.seconds, legacy=name.startswith("0.1.0")))
+            rates[name].append(_update_rate(cfg, buffer, args.seconds, legacy=name.startswith("0.1.0"),
+                                             unfused=name.startswith("0.8.0")))
         limits["fp32 matmul limit"].append(_matmul_rate(torch.float32, default.batch_size, args.seconds) / flops)
         limits["bf16 matmul limit"].append(_matmul_rate(torch.bfloat16, default.batch_size, args.seconds) / flops)
     base = rates["0.1.0: eager fp32, batch 256"]

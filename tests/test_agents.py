@@ -677,3 +677,66 @@ def test_twin_critic_checkpoint_roundtrip_gives_the_same_next_update():
     batch = random_batch(seed=11)
     assert agent.update(batch) == restored.update(batch)
     assert "critic2" not in make_agent().state_dict()
+
+
+# ------------------------------------------- fused linear + ReLU (CPU bf16)
+from agents import fused  # noqa: E402
+from agents.networks import MLP, mlp  # noqa: E402
+
+needs_fused = pytest.mark.skipif(not fused.AVAILABLE, reason="no oneDNN bf16 linear on this CPU")
+
+
+def _updates(fuse: bool, hidden, batch_size: int, n_updates: int, monkeypatch) -> dict:
+    monkeypatch.setattr(MLP, "fuse_cpu_bf16", fuse)
+    cfg = DDPGConfig(actor_hidden=hidden, critic_hidden=hidden, batch_size=batch_size, bf16=True)
+    agent = DDPG(OBS_DIM, LOW, HIGH, cfg, device="cpu", seed=4)
+    for i in range(n_updates):
+        agent.update(random_batch(batch_size, seed=i))
+    return agent.state_dict()
+
+
+@needs_fused
+@pytest.mark.parametrize("hidden, batch_size", [((512, 64), 4096), ((32, 16), 16), ((64, 64, 32), 256)])
+def test_fused_update_is_bit_identical_to_the_unfused_layers(hidden, batch_size, monkeypatch):
+    calls = []
+    real = fused.linear_bf16
+    monkeypatch.setattr(fused, "linear_bf16", lambda *a, **k: calls.append(1) or real(*a, **k))
+    fast = _updates(True, hidden, batch_size, 8, monkeypatch)
+    assert calls, "the bf16 update did not take the fused path"
+    calls.clear()
+    plain = _updates(False, hidden, batch_size, 8, monkeypatch)
+    assert not calls
+    for net in ("actor", "critic", "actor_target", "critic_target"):
+        for key, value in plain[net].items():
+            assert torch.equal(fast[net][key], value), f"{net}.{key} differs"
+    for optim in ("actor_optim", "critic_optim"):
+        for slot, state in plain[optim]["state"].items():
+            for key, value in state.items():
+                assert torch.equal(fast[optim]["state"][slot][key], value), f"{optim} {slot}.{key} differs"
+
+
+@needs_fused
+def test_fused_forward_and_input_gradient_match_autocast():
+    torch.manual_seed(0)
+    net = mlp(5, (64, 32), 3)
+    x = torch.randn(128, 5, requires_grad=True)
+    outs, grads = [], []
+    for fuse in (True, False):
+        net.fuse_cpu_bf16 = fuse
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            y = net(x)
+        assert y.dtype == torch.bfloat16
+        (gx,) = torch.autograd.grad(y.float().pow(2).sum(), x)
+        outs.append(y)
+        grads.append(gx)
+    assert torch.equal(outs[0], outs[1]) and torch.equal(grads[0], grads[1])
+
+
+def test_only_plain_relu_stacks_fuse():
+    assert MLP._linears_if_fusable(mlp(5, (8, 4), 2)) is not None
+    for norm in ("layer", "batch"):  # a norm between linear and ReLU is not a post-op of the matmul
+        assert MLP._linears_if_fusable(mlp(5, (8, 4), 2, norm)) is None
+    net = mlp(5, (8, 4), 2, "layer")
+    x = torch.randn(6, 5)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert torch.equal(net(x), torch.nn.Sequential.forward(net, x))
