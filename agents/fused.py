@@ -17,6 +17,8 @@ import torch
 def _probe() -> bool:
     # A private op of torch (inductor's CPU fusion uses it): probe it once, fall back without it.
     try:
+        if not hasattr(torch, "get_autocast_dtype"):  # torch < 2.4 has only the per-device getters
+            return False
         if not (torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()):
             return False
         x = torch.ones(2, 3, dtype=torch.bfloat16)
