@@ -98,22 +98,32 @@ def reference_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+COUNTS_FILE = "failure_counts.json"
+"""where the table's evaluator counts of a cell are kept: not `arm_mj.evaluate`'s evaluation.json,
+which a user's own evaluation (of any number of goals) writes"""
+
+
 def failure_counts(cells: list[Cell], directory: Path, episodes: int) -> list[dict]:
-    """What `python -m arm_mj.evaluate` reports for each finished cell's final policy (its
-    evaluation.json, written once and read back after)."""
+    """What `python -m arm_mj.evaluate` reports for each finished cell's final policy, kept in
+    the cell's failure_counts.json with the training steps it was made at. A cell resumed to a
+    larger budget (or evaluated on another number of goals) is evaluated again."""
     from arm_mj.run.checkpoint import write_json
     from arm_mj.run.heldout import evaluate
     from arm_mj.run.policy import load_policy
 
     counts = []
     for cell in cells:
-        path = directory / cell.name / "evaluation.json"
-        if not path.is_file():
-            policy, env, _ = load_policy(directory / cell.name)
+        run = directory / cell.name
+        steps = json.loads((run / "summary.json").read_text())["total_steps"]
+        path = run / COUNTS_FILE
+        cached = json.loads(path.read_text()) if path.is_file() else {}
+        if cached.get("trained_steps") != steps or cached.get("episodes") != episodes:
+            policy, env, _ = load_policy(run)
             summary, _ = evaluate(env, policy, episodes)
             env.close()
-            write_json(path, summary)
-        counts.append(json.loads(path.read_text()))
+            cached = {**summary, "trained_steps": steps}
+            write_json(path, cached)
+        counts.append(cached)
     return counts
 
 

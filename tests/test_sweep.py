@@ -166,3 +166,24 @@ def test_a_finished_cell_of_a_shorter_budget_is_resumed_to_the_table_s_and_a_lon
     assert steps[0] <= 208 < steps[-1] == 400  # one run, extended: its 208-step evaluation kept
     with pytest.raises(RunMismatchError, match="trained for 400 steps, more than the 200"):
         finished_summary(cells[0], tmp_path)
+
+
+def test_failure_counts_are_made_again_for_a_resumed_cell_and_leave_evaluation_json_alone(tmp_path):
+    from benchmarks.n_links import COUNTS_FILE, failure_counts
+
+    short, longer = (Cell("two_link", "kinematic", 0, total_steps=steps, agent=TINY_AGENT, eval_episodes=2)
+                     for steps in (200, 400))
+    run = tmp_path / short.name
+    run_cells([short], tmp_path, jobs=1)
+    (run / "evaluation.json").write_text('{"user": "a 500-goal evaluation"}')
+    (first,) = failure_counts([short], tmp_path, 2)
+    assert first["trained_steps"] == 208 and first["episodes"] == 2
+    stamp = (run / COUNTS_FILE).stat().st_mtime_ns
+    failure_counts([short], tmp_path, 2)
+    assert (run / COUNTS_FILE).stat().st_mtime_ns == stamp  # read back
+    run_cells([longer], tmp_path, jobs=1)  # the same cell, resumed to 400 steps
+    (grown,) = failure_counts([longer], tmp_path, 2)
+    assert grown["trained_steps"] == 400  # the final policy's counts, not the 208-step one's
+    (more_goals,) = failure_counts([longer], tmp_path, 3)
+    assert more_goals["episodes"] == 3
+    assert json.loads((run / "evaluation.json").read_text()) == {"user": "a 500-goal evaluation"}
