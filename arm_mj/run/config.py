@@ -13,7 +13,7 @@ DEFAULT_STEPS = {
     ("two_link", "kinematic"): 60_000,
     ("two_link", "position"): 60_000,
     ("two_link", "torque"): 60_000,
-    ("three_link", "kinematic"): 150_000,
+    ("three_link", "kinematic"): 250_000,
     ("three_link", "position"): 150_000,
     ("three_link", "torque"): 150_000,
     **{(f"{word}_link", mode): 100_000 * (n - 1)
@@ -24,7 +24,8 @@ DEFAULT_STEPS = {
 3-link curves were still rising at 0.4.0's 40k and 100k, and the faster update of 0.5.0 pays for more);
 100,000 steps per link beyond the first for the generated arms of 4 to 8 links: at 0.4.0's 50,000 the
 4-link curves were still rising, and from 150k to 300k steps a seed went from 69.4 to 83.0 % held-out
-success (kinematic) and from 77.8 to 88.6 % (torque; RESULTS, "0.7.0")"""
+success (kinematic) and from 77.8 to 88.6 % (torque; RESULTS, "0.7.0"); 250,000 for the 3-link kinematic
+arm, whose three seeds went from 89.6 / 89.6 / 93.4 % at 150k to 93.6 / 93.6 / 94.2 % (RESULTS, "0.9.0")"""
 
 MIN_EVAL_EVERY = 5_000
 """floor on the default evaluation interval: one held-out evaluation costs up to
