@@ -103,25 +103,26 @@ COUNTS_FILE = "failure_counts.json"
 which a user's own evaluation (of any number of goals) writes"""
 
 
-def failure_counts(cells: list[Cell], directory: Path, episodes: int) -> list[dict]:
+def failure_counts(cells: list[Cell], summaries: list[dict], directory: Path, episodes: int) -> list[dict]:
     """What `python -m arm_mj.evaluate` reports for each finished cell's final policy, kept in
-    the cell's failure_counts.json with the training steps it was made at. A cell resumed to a
-    larger budget (or evaluated on another number of goals) is evaluated again."""
+    the cell's failure_counts.json with the training steps it was made at (from the cell's summary,
+    as the sweep read it). A cell resumed to a larger budget (or evaluated on another number of
+    goals) is evaluated again."""
     from arm_mj.run.checkpoint import write_json
     from arm_mj.run.heldout import evaluate
     from arm_mj.run.policy import load_policy
 
     counts = []
-    for cell in cells:
+    for cell, summary in zip(cells, summaries):
         run = directory / cell.name
-        steps = json.loads((run / "summary.json").read_text())["total_steps"]
+        steps = summary["total_steps"]
         path = run / COUNTS_FILE
         cached = json.loads(path.read_text()) if path.is_file() else {}
         if cached.get("trained_steps") != steps or cached.get("episodes") != episodes:
             policy, env, _ = load_policy(run)
-            summary, _ = evaluate(env, policy, episodes)
+            evaluation, _ = evaluate(env, policy, episodes)
             env.close()
-            cached = {**summary, "trained_steps": steps}
+            cached = {**evaluation, "trained_steps": steps}
             write_json(path, cached)
         counts.append(cached)
     return counts
@@ -207,7 +208,7 @@ def main(argv=None) -> int:
     if collected is None:
         return 1
     cells, summaries, failed = collected
-    failures = failure_markdown(cells, failure_counts(cells, out, cells[0].eval_episodes))
+    failures = failure_markdown(cells, failure_counts(cells, summaries, out, cells[0].eval_episodes))
     table, text, curves = write_table(cells, summaries, out, f"{failures}\n\n{reference_markdown(reference)}")
     plot(table, reference, out / "n_links.png")
     print(text + "\n\n" + failures)

@@ -716,7 +716,10 @@ def test_fused_update_is_bit_identical_to_the_unfused_layers(hidden, batch_size,
 
 
 @needs_fused
-def test_fused_forward_and_input_gradient_match_autocast():
+def test_fused_forward_and_input_gradient_match_autocast(monkeypatch):
+    calls = []
+    real = fused.linear_bf16
+    monkeypatch.setattr(fused, "linear_bf16", lambda *a, **k: calls.append(1) or real(*a, **k))
     torch.manual_seed(0)
     net = mlp(5, (64, 32), 3)
     x = torch.randn(128, 5, requires_grad=True)
@@ -729,6 +732,7 @@ def test_fused_forward_and_input_gradient_match_autocast():
         (gx,) = torch.autograd.grad(y.float().pow(2).sum(), x)
         outs.append(y)
         grads.append(gx)
+    assert len(calls) == 3  # the first forward fused its three linears, the second none
     assert torch.equal(outs[0], outs[1]) and torch.equal(grads[0], grads[1])
 
 

@@ -174,16 +174,16 @@ def test_failure_counts_are_made_again_for_a_resumed_cell_and_leave_evaluation_j
     short, longer = (Cell("two_link", "kinematic", 0, total_steps=steps, agent=TINY_AGENT, eval_episodes=2)
                      for steps in (200, 400))
     run = tmp_path / short.name
-    run_cells([short], tmp_path, jobs=1)
+    first_run = run_cells([short], tmp_path, jobs=1)
     (run / "evaluation.json").write_text('{"user": "a 500-goal evaluation"}')
-    (first,) = failure_counts([short], tmp_path, 2)
+    (first,) = failure_counts([short], first_run.summaries, tmp_path, 2)
     assert first["trained_steps"] == 208 and first["episodes"] == 2
     stamp = (run / COUNTS_FILE).stat().st_mtime_ns
-    failure_counts([short], tmp_path, 2)
+    failure_counts([short], first_run.summaries, tmp_path, 2)
     assert (run / COUNTS_FILE).stat().st_mtime_ns == stamp  # read back
-    run_cells([longer], tmp_path, jobs=1)  # the same cell, resumed to 400 steps
-    (grown,) = failure_counts([longer], tmp_path, 2)
+    resumed = run_cells([longer], tmp_path, jobs=1)  # the same cell, resumed to 400 steps
+    (grown,) = failure_counts([longer], resumed.summaries, tmp_path, 2)
     assert grown["trained_steps"] == 400  # the final policy's counts, not the 208-step one's
-    (more_goals,) = failure_counts([longer], tmp_path, 3)
+    (more_goals,) = failure_counts([longer], resumed.summaries, tmp_path, 3)
     assert more_goals["episodes"] == 3
     assert json.loads((run / "evaluation.json").read_text()) == {"user": "a 500-goal evaluation"}
