@@ -71,12 +71,13 @@ class DDPGConfig:
     action_l2: float = 0.0
     """weight of mean((action / half range)^2) added to the actor loss (0 = off), as in HER's action_l2"""
     saturation_l2: float = 0.0
-    """weight of mean(relu(|u| - 2)^2) on the actor's pre-tanh outputs u, added to its loss (0 = off): an action
-    saturated far past tanh(2) = 0.96 gets no gradient from the critic (tanh'(11) is 1e-9), so a policy that
-    flips between full actions on and off the goal stays there although its critic prefers another action"""
-    saturation_knee: float = 2.0
-    """pre-tanh magnitude past which saturation_l2 pulls back: at 2, tanh = 0.96 of the full action and tanh' = 0.07;
-    at 4, 0.9993 and 1.3e-3"""
+    """weight of mean(relu(|u| - saturation_knee)^2) on the actor's pre-tanh outputs u, added to its loss (0 = off):
+    an action saturated far into tanh's tails gets no gradient from the critic (tanh'(11) is 1e-9), so a policy
+    that flips between full actions on and off the goal stays there although its critic prefers another action"""
+    saturation_knee: float = 4.0
+    """pre-tanh magnitude past which saturation_l2 pulls back: at 4, tanh = 0.9993 of the full action and
+    tanh' = 1.3e-3, so full actions stay free; at 2 (0.10.0), 0.96 and 0.07, which cost the 3-link torque arm
+    goals far from the finger (benchmarks/RESULTS.md, "0.11.0")"""
     bf16: bool | None = None
     """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX, a CUDA GPU)"""
 

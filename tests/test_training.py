@@ -175,7 +175,7 @@ def test_every_mode_decays_the_actor_rate_and_only_the_kinematic_one_adds_unifor
     for mode in ("kinematic", "position", "torque"):
         cfg = default_agent_config(mode)
         assert (cfg.actor_lr, cfg.actor_lr_final, cfg.actor_lr_decay_updates) == (1e-3, 1e-4, 3_750), mode
-        assert cfg.saturation_l2 == 1.0, mode
+        assert (cfg.saturation_l2, cfg.saturation_knee) == (1.0, 4.0), mode
     assert default_agent_config("kinematic").random_eps == 0.1
     assert default_agent_config("kinematic", actor_lr_final=3e-4).actor_lr_final == 3e-4
     for mode in ("position", "torque"):

@@ -40,7 +40,9 @@ seed that never held a goal and the 2-link torque seed below its bar had the sam
 the table with the decay in every mode is benchmarks/RESULTS.md, "0.6.0". The saturation penalty
 (0.10.0): two of seven 2-link kinematic seeds still chattered from the start, flipping between
 saturated actions (pre-tanh outputs past 10, where tanh passes no gradient from the critic) on and
-off the goal; pulling the pre-tanh outputs back to |u| <= 2 let both hold (RESULTS, "0.10.0")."""
+off the goal; pulling the pre-tanh outputs back let both hold (RESULTS, "0.10.0"). The pull starts
+at |u| = 4 (DDPGConfig.saturation_knee, 0.11.0): at 2 it cost the 3-link torque arm 2.4 points, at 4
+it did not, and its table is the better one (RESULTS, "0.11.0")."""
 
 MODE_AGENT_DEFAULTS: dict[str, dict] = {
     # A policy pressing a folded joint of the kinematic arm on its stop never
