@@ -100,7 +100,18 @@ class DDPGConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"unknown {cls.__name__} keys: {', '.join(unknown)}")
-        return cls(**d)
+        return cls(**cls.as_written(d))
+
+    @classmethod
+    def as_written(cls, d: dict[str, Any]) -> dict[str, Any]:
+        """A stored config `d` with each field it lacks as the learner that wrote it had it: a field
+        added later counts as its default, which keeps what the learner did before it existed. The
+        one default changed since its field was added: a config with the saturation penalty on and no
+        saturation_knee was written while the knee was fixed at 2 (0.7.0 to 0.9.x)."""
+        filled = {**cls().to_dict(), **d}
+        if "saturation_knee" not in d and filled["saturation_l2"] > 0:
+            filled["saturation_knee"] = 2.0
+        return filled
 
     @classmethod
     def field_help(cls) -> dict[str, str]:

@@ -96,7 +96,7 @@ def finished_summary(cell: Cell, directory: str | Path) -> dict | None:
                                    f"remove {run} to retrain it.") from None
     changed = config_changes(stored, wanted)
     if changed:
-        stored = {**DDPGConfig().to_dict(), **stored}  # as config_changes reads it
+        stored = DDPGConfig.as_written(stored)  # as config_changes reads it
         differ = ", ".join(f"{k} {stored.get(k)!r} (wanted {wanted.get(k)!r})" for k in changed)
         raise RunMismatchError(f"{run} was trained with other agent settings than this table's: {differ}. "
                                f"Give the table a new --out, or remove {run} to retrain it.")

@@ -639,6 +639,19 @@ def test_a_stored_config_without_a_newer_field_matches_its_default():
     assert config_changes(stored, DDPGConfig(n_step=3).to_dict()) == ["n_step"]
 
 
+def test_a_stored_penalty_without_a_knee_was_written_with_the_knee_at_2():
+    from arm_mj.run.loop import config_changes
+
+    old = DDPGConfig().to_dict()
+    del old["saturation_knee"]  # written before 0.10.0 added the field
+    assert DDPGConfig.from_dict(old).saturation_knee == 4.0  # the penalty off: the knee does nothing
+    assert config_changes(old, DDPGConfig().to_dict()) == []
+    penalised = {**old, "saturation_l2": 1.0}  # 0.7.0's --saturation-l2, its knee fixed at 2
+    assert DDPGConfig.from_dict(penalised).saturation_knee == 2.0
+    assert config_changes(penalised, DDPGConfig(saturation_l2=1.0, saturation_knee=2.0).to_dict()) == []
+    assert config_changes(penalised, DDPGConfig(saturation_l2=1.0).to_dict()) == ["saturation_knee"]
+    assert DDPGConfig.from_dict({**penalised, "saturation_knee": 4.0}).saturation_knee == 4.0
+
 
 def test_twin_critic_target_is_the_smaller_target_value_and_both_critics_learn():
     plain, twin = make_agent(seed=3), make_agent(seed=3, twin_critic=True)

@@ -210,10 +210,10 @@ def config_changes(a: dict | None, b: dict) -> list[str]:
     read back as lists); none when `a` is None (a record written before configs were stored).
 
     A DDPGConfig field missing from the stored `a` was added after it was written; it counts as
-    its default, which each new field keeps at what the learner did before it existed."""
+    what the learner that wrote it did (DDPGConfig.as_written)."""
     if a is None:
         return []
-    a = {**DDPGConfig().to_dict(), **a}
+    a = DDPGConfig.as_written(a)
     a, b = json.loads(json.dumps(a)), json.loads(json.dumps(b))
     return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
 
