@@ -76,8 +76,8 @@ class DDPGConfig:
     that flips between full actions on and off the goal stays there although its critic prefers another action"""
     saturation_knee: float = 4.0
     """pre-tanh magnitude past which saturation_l2 pulls back: at 4, tanh = 0.9993 of the full action and
-    tanh' = 1.3e-3, so full actions stay free; at 2 (0.10.0), 0.96 and 0.07, which cost the 3-link torque arm
-    goals far from the finger (benchmarks/RESULTS.md, "0.11.0")"""
+    tanh' = 1.3e-3, so full actions stay free; at 2 (0.10.0), 0.96 and 0.07, where the 3-link torque arm scored
+    3 points less (benchmarks/RESULTS.md, "0.11.0")"""
     bf16: bool | None = None
     """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX, a CUDA GPU)"""
 
