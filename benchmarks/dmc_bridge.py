@@ -1,8 +1,9 @@
-"""A bridge to published scores: our DDPG, unchanged, on dm_control's reacher.
+"""A bridge to published scores: our DDPG on dm_control's reacher, with the bridge's own discount,
+return horizon and update size (BRIDGE_AGENT), the same code.
 
     python -m benchmarks.dmc_bridge [--tasks easy hard] [--seeds 3] [--checkpoints 100000 250000 500000] [--jobs 2]
     python -m benchmarks.dmc_bridge --quick           # minutes: 10k steps, 1 seed, return at 5k and 10k
-    python -m benchmarks.dmc_bridge --gamma 0.99      # a diagnostic beside the bridge: one field changed
+    python -m benchmarks.dmc_bridge --gamma 0.9       # a diagnostic beside the bridge: one field changed
     python -m benchmarks.dmc_bridge --backend ray --address auto --storage /shared/dmc   # on a Ray cluster
 
 Reports the episode return (the mean of 10 greedy episodes, 1000 steps each) at
@@ -37,6 +38,14 @@ from arm_mj.run.loop import RunMismatchError, Schedule, config_changes, train_ag
 from benchmarks.sweep import BackendError, add_backend_arguments, check_backend_arguments, run_cells_from_args
 
 PUBLISHED_500K = {"easy": (964, 12), "hard": (974, 16)}
+
+BRIDGE_AGENT = (("gamma", 0.99), ("n_step", 3), ("batch_size", 512), ("updates_per_step", 0.5))
+"""The bridge's own DDPGConfig fields, the same learner otherwise. reacher acts every 0.02 s for
+1,000 steps and pays only inside the target: gamma 0.99 looks about 2 s ahead where the arm
+task's 0.9 looks 0.2 s; 3-step returns carry the rare reward back 3 steps per update; and with one
+env the arm task's single 4,096-sample update per 16 transitions gives too few gradient steps
+(reacher-hard seed 0 scored 0 at 100k with gamma 0.99 in 0.8.0): one update of 512 per 2
+transitions is the same samples per transition in 8 times the steps (benchmarks/RESULTS.md, 0.12.0)."""
 
 
 class DmControlEnv(gym.Env):
@@ -118,8 +127,8 @@ class BridgeRun:
     eval_episodes: int = 10
     save_every: int = 50_000
     """environment steps between checkpoints (taken at the next episode end)"""
-    agent: tuple = ()
-    """DDPGConfig overrides as (name, value) pairs; the bridge itself uses none"""
+    agent: tuple = BRIDGE_AGENT
+    """DDPGConfig overrides as (name, value) pairs: the bridge's own (BRIDGE_AGENT) unless a diagnostic changes one"""
 
     @property
     def name(self) -> str:
@@ -219,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", default=None, help="run directory (default runs/dmc_bridge[_gamma<G>][_quick])")
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--gamma", type=float, default=None,
-                        help="a diagnostic, not the bridge: train with this discount instead of the default "
+                        help="a diagnostic, not the bridge: train with this discount instead of the bridge's 0.99 "
                              "(default --out runs/dmc_bridge_gamma<G>)")
     add_backend_arguments(parser, gpus=False)  # the bridge trains on the CPU
     return parser
@@ -228,7 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
 def specs_from_args(args: argparse.Namespace) -> tuple[list[BridgeRun], Path]:
     if args.quick:
         args.seeds, args.checkpoints, args.eval_episodes, args.save_every = 1, [5_000, 10_000], 2, 5_000
-    agent = () if args.gamma is None else (("gamma", args.gamma),)
+    agent = BRIDGE_AGENT if args.gamma is None else tuple(
+        (name, args.gamma if name == "gamma" else value) for name, value in BRIDGE_AGENT)
     default_out = ("runs/dmc_bridge" + ("" if args.gamma is None else f"_gamma{args.gamma:g}")
                    + ("_quick" if args.quick else ""))
     specs = [BridgeRun(task, seed, tuple(sorted(args.checkpoints)), args.eval_episodes, args.save_every, agent)
@@ -248,7 +258,8 @@ def main(argv=None) -> None:
         parser.error(str(err))
     text = table(out, args.tasks, sorted(args.checkpoints))
     (out / "table.md").write_text(text + "\n")
-    learner = "defaults, unchanged" if args.gamma is None else f"defaults but gamma = {args.gamma:g}: a diagnostic"
+    learner = ("the bridge's config" if args.gamma is None
+               else f"the bridge's config but gamma = {args.gamma:g}: a diagnostic")
     print(f"\nour DDPG ({learner}) on dm_control reacher; episode return over the seeds that reached each "
           f"step: IQM [95% CI, rliable's stratified bootstrap], mean ± sample std; {args.eval_episodes} greedy "
           f"episodes each; {(time.perf_counter() - started) / 60:.1f} min\n")

@@ -8,7 +8,8 @@ import pytest
 pytest.importorskip("dm_control")
 
 from agents.rng import get_rng_state, set_rng_state  # noqa: E402
-from benchmarks.dmc_bridge import BridgeRun, DmControlEnv, build_parser, main, run, specs_from_args, table  # noqa: E402
+from benchmarks.dmc_bridge import (  # noqa: E402
+    BRIDGE_AGENT, BridgeRun, DmControlEnv, build_parser, main, run, specs_from_args, table)
 
 TINY = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 200),
         ("buffer_size", 5000))
@@ -76,12 +77,14 @@ def test_a_run_dir_refuses_another_learner(tmp_path):
 
 
 def test_gamma_option_changes_one_field_and_the_default_directory():
-    specs, out = specs_from_args(build_parser().parse_args(["--gamma", "0.99", "--tasks", "easy", "--seeds", "2"]))
-    assert [(s.name, s.agent) for s in specs] == [("reacher-easy-s0", (("gamma", 0.99),)),
-                                                 ("reacher-easy-s1", (("gamma", 0.99),))]
-    assert out.as_posix() == "runs/dmc_bridge_gamma0.99"
+    bridge = dict(BRIDGE_AGENT)
+    assert (bridge["gamma"], bridge["n_step"], bridge["batch_size"], bridge["updates_per_step"]) == (0.99, 3, 512, 0.5)
+    specs, out = specs_from_args(build_parser().parse_args(["--gamma", "0.9", "--tasks", "easy", "--seeds", "2"]))
+    assert [s.name for s in specs] == ["reacher-easy-s0", "reacher-easy-s1"]
+    assert {s.agent for s in specs} == {(("gamma", 0.9), ("n_step", 3), ("batch_size", 512), ("updates_per_step", 0.5))}
+    assert out.as_posix() == "runs/dmc_bridge_gamma0.9"
     specs, out = specs_from_args(build_parser().parse_args([]))
-    assert {s.agent for s in specs} == {()} and len(specs) == 6 and out.as_posix() == "runs/dmc_bridge"
+    assert {s.agent for s in specs} == {BRIDGE_AGENT} and len(specs) == 6 and out.as_posix() == "runs/dmc_bridge"
 
 
 def test_the_cli_names_another_learner_in_one_line(tmp_path, monkeypatch):
@@ -89,7 +92,7 @@ def test_the_cli_names_another_learner_in_one_line(tmp_path, monkeypatch):
 
     run_dir = tmp_path / "reacher-easy-s0"
     run_dir.mkdir()
-    saved = {**DDPGConfig().to_dict(), "gamma": 0.5}
+    saved = {**DDPGConfig(**dict(BRIDGE_AGENT)).to_dict(), "gamma": 0.5}
     (run_dir / "returns.json").write_text(json.dumps({"returns": {}, "agent": saved}))
     monkeypatch.setattr("torch.set_num_threads", lambda n: None)  # the one cell runs in this process
     with pytest.raises(SystemExit, match=r"^error: .*differs in gamma\); .*its own --out$"):
