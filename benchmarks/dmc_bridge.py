@@ -34,18 +34,22 @@ from gymnasium import spaces
 
 from agents.rng import get_rng_state, set_rng_state
 from arm_mj.run.checkpoint import write_json
+from arm_mj.run.config import AGENT_DEFAULTS
 from arm_mj.run.loop import RunMismatchError, Schedule, config_changes, train_agent
 from benchmarks.sweep import BackendError, add_backend_arguments, check_backend_arguments, run_cells_from_args
 
 PUBLISHED_500K = {"easy": (964, 12), "hard": (974, 16)}
 
-BRIDGE_AGENT = (("gamma", 0.99), ("n_step", 3), ("batch_size", 512), ("updates_per_step", 0.5))
+BRIDGE_AGENT = (("gamma", 0.99), ("n_step", 3), ("batch_size", 512), ("updates_per_step", 0.5),
+                ("saturation_l2", AGENT_DEFAULTS["saturation_l2"]))
 """The bridge's own DDPGConfig fields, the same learner otherwise. reacher acts every 0.02 s for
 1,000 steps and pays only inside the target: gamma 0.99 looks about 2 s ahead where the arm
 task's 0.9 looks 0.2 s; 3-step returns carry the rare reward back 3 steps per update; and with one
 env the arm task's single 4,096-sample update per 16 transitions gives too few gradient steps
 (reacher-hard seed 0 scored 0 at 100k with gamma 0.99 in 0.8.0): one update of 512 per 2
-transitions is the same samples per transition in 8 times the steps (benchmarks/RESULTS.md, 0.12.0)."""
+transitions is the same samples per transition in 8 times the steps. The plain arm command's
+saturation penalty too: without it reacher-easy seed 0 sat at 0-320 per episode from 20k to 150k
+steps with 99.6 % of its pre-tanh outputs past 4, the tanh trap (benchmarks/RESULTS.md, 0.12.0)."""
 
 
 class DmControlEnv(gym.Env):
