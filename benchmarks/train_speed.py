@@ -76,10 +76,10 @@ def _update_rate(cfg, buffer, seconds: float, legacy: bool = False, unfused: boo
     if unfused:
         _unfused(agent)
     for _ in range(3):  # warm-up: allocator and oneDNN kernels
-        agent.update(buffer.sample(cfg.batch_size))
+        agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
     done, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
-        agent.update(buffer.sample(cfg.batch_size))
+        agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
         done += 1
     return done * cfg.batch_size / (time.perf_counter() - start)
 
@@ -116,6 +116,7 @@ def updates(args) -> None:
     from agents import DDPGConfig, ReplayBuffer
     from agents.ddpg import bf16_is_fast
     from arm_mj.run.config import default_agent_config
+    from benchmarks.dmc_bridge import BRIDGE_AGENT
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
@@ -136,6 +137,8 @@ def updates(args) -> None:
         "0.9.0's layer-norm update (no layer fused)": DDPGConfig(norm="layer"),
         "0.1.0's update at the defaults (plain ReLUs, critic weight gradients)": default,
         "0.8.0's update at the defaults (linear and ReLU unfused)": default,
+        # The bridge's smaller, more frequent update (one of 512 per 2 transitions, 3-step targets).
+        "the dm_control bridge's agent (batch 512)": DDPGConfig(**dict(BRIDGE_AGENT)),
     }
     rates = {name: [] for name in rows}
     limits = {"fp32 matmul limit": [], "bf16 matmul limit": []}
