@@ -183,6 +183,51 @@ def run(spec: BridgeRun, directory: str | Path) -> dict:
     return final
 
 
+FINAL_EVAL_SEED = 20_000
+"""the final re-evaluation's env seeds: FINAL_EVAL_SEED + seed, apart from training's and the checkpoints' 10,000 + seed"""
+
+
+def final_returns(run_dir: str | Path, task: str, seed: int, episodes: int) -> list[float]:
+    """Returns of `episodes` greedy episodes of the run's last checkpoint on an env of their own.
+
+    Ten episodes per checkpoint leave each figure noisy (a target near the base is missed where
+    the rest are held); this is the same policy measured on more. Kept in final_eval.json."""
+    from agents import DDPG, DDPGConfig
+    from arm_mj.run import checkpoint
+    from arm_mj.run.policy import GreedyPolicy
+
+    path = Path(run_dir) / "final_eval.json"
+    state = checkpoint.load(Path(run_dir) / "checkpoint.pt")
+    if path.exists():
+        done = json.loads(path.read_text())
+        if done["step"] == state["step"] and len(done["returns"]) == episodes:
+            return done["returns"]
+    env = DmControlEnv("reacher", task, FINAL_EVAL_SEED + seed)
+    agent = DDPG(state["obs_dim"], env.action_space.low, env.action_space.high,
+                 DDPGConfig.from_dict(state["agent"]["config"]), device="cpu")
+    agent.load_state_dict(state["agent"])
+    evaluate = ReturnEvaluator(env, 1)
+    returns = [evaluate(GreedyPolicy(agent), state["step"])["return"] for _ in range(episodes)]
+    write_json(path, {"step": state["step"], "returns": returns})
+    return returns
+
+
+def final_table(directory: str | Path, tasks, budget: int, episodes: int) -> str:
+    """Markdown: each finished run's last policy on `episodes` fresh episodes, and the episodes under 500."""
+    lines = [f"| task | per seed, mean of {episodes} episodes (episodes under 500) | over seeds |", "|---|---|---:|"]
+    for task in tasks:
+        means, cells = [], []
+        for results in sorted(Path(directory).glob(f"reacher-{task}-s*/returns.json")):
+            done = json.loads(results.read_text())
+            if str(budget) not in done["returns"]:
+                continue
+            returns = final_returns(results.parent, task, done["seed"], episodes)
+            means.append(statistics.mean(returns))
+            cells.append(f"s{done['seed']}: {means[-1]:.0f} ({sum(r < 500 for r in returns)})")
+        lines.append(f"| reacher-{task} | {' / '.join(cells) or '–'} | {_over_seeds(means)} |")
+    return "\n".join(lines)
+
+
 def _run_worker(args) -> dict:
     spec, directory = args
     import torch
@@ -231,6 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--jobs", type=int, default=None, help="runs at once (default: the core count)")
     parser.add_argument("--out", default=None, help="run directory (default runs/dmc_bridge[_gamma<G>][_quick])")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--final-episodes", type=int, default=0,
+                        help="also measure each finished run's last policy on this many fresh episodes "
+                             "(e.g. 100; the checkpoints' 10 leave each figure noisy)")
     parser.add_argument("--gamma", type=float, default=None,
                         help="a diagnostic, not the bridge: train with this discount instead of the bridge's 0.99 "
                              "(default --out runs/dmc_bridge_gamma<G>)")
@@ -253,6 +301,8 @@ def specs_from_args(args: argparse.Namespace) -> tuple[list[BridgeRun], Path]:
 def main(argv=None) -> None:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.final_episodes < 0:
+        parser.error(f"--final-episodes must be 0 (off) or a count of episodes, got {args.final_episodes}")
     specs, default_out = specs_from_args(args)
     out = check_backend_arguments(parser, args, default_out)
     started = time.perf_counter()
@@ -268,6 +318,13 @@ def main(argv=None) -> None:
           f"step: IQM [95% CI, rliable's stratified bootstrap], mean ± sample std; {args.eval_episodes} greedy "
           f"episodes each; {(time.perf_counter() - started) / 60:.1f} min\n")
     print(text)
+    if args.final_episodes:
+        print(f"\nthe last policy of each run that reached {max(args.checkpoints):,} steps, greedy, on "
+              f"{args.final_episodes} episodes of an env seeded {FINAL_EVAL_SEED:,} + seed\n")
+        final = final_table(out, args.tasks, max(args.checkpoints), args.final_episodes)
+        print(final)
+        text += "\n\n" + final
+        (out / "table.md").write_text(text + "\n")
     print(f"\nwrote {out / 'table.md'}")
     if result.failures:  # each cause, one line, says what to do; the traceback is in the run's failure.txt
         raise SystemExit(f"error: {result.failure_line()}")

@@ -9,7 +9,8 @@ pytest.importorskip("dm_control")
 
 from agents.rng import get_rng_state, set_rng_state  # noqa: E402
 from benchmarks.dmc_bridge import (  # noqa: E402
-    BRIDGE_AGENT, BridgeRun, DmControlEnv, build_parser, main, run, specs_from_args, table)
+    BRIDGE_AGENT, BridgeRun, DmControlEnv, build_parser, final_returns, final_table, main, run, specs_from_args,
+    table)
 
 TINY = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 200),
         ("buffer_size", 5000))
@@ -48,6 +49,29 @@ def test_a_cut_short_run_resumes_to_the_same_returns(tmp_path, capsys):
     # A finished run is read back, not trained again.
     again = run(BridgeRun("easy", 0, (1000, 2000), eval_episodes=1, save_every=1000, agent=TINY), tmp_path / "cut")
     assert again == json.loads((tmp_path / "cut" / "reacher-easy-s0" / "returns.json").read_text())
+
+
+def test_the_final_policy_is_measured_again_on_fresh_episodes(tmp_path):
+    run(BridgeRun("easy", 0, (1000,), eval_episodes=1, save_every=1000, agent=TINY), tmp_path)
+    run(BridgeRun("easy", 1, (500,), eval_episodes=1, save_every=500, agent=TINY), tmp_path)  # short of the budget
+    returns = final_returns(tmp_path / "reacher-easy-s0", "easy", 0, 2)
+    assert len(returns) == 2 and all(0.0 <= r <= 1000.0 for r in returns)
+    saved = json.loads((tmp_path / "reacher-easy-s0" / "final_eval.json").read_text())
+    assert saved == {"step": 1000, "returns": returns}
+    text = final_table(tmp_path, ["easy", "hard"], 1000, 2).splitlines()
+    mean = sum(returns) / 2
+    assert text[2] == (f"| reacher-easy | s0: {mean:.0f} ({sum(r < 500 for r in returns)}) "
+                       f"| {mean:.0f} [{mean:.0f}, {mean:.0f}], mean {mean:.0f} (1 seed) |")
+    assert text[3] == "| reacher-hard | – | – |"
+    # Read back, not measured again: a changed file is what the table shows.
+    (tmp_path / "reacher-easy-s0" / "final_eval.json").write_text(json.dumps({"step": 1000, "returns": [600.0, 400.0]}))
+    assert final_table(tmp_path, ["easy"], 1000, 2).splitlines()[2].startswith("| reacher-easy | s0: 500 (1) |")
+
+
+def test_a_negative_final_episode_count_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        main(["--quick", "--final-episodes", "-1"])
+    assert "--final-episodes must be 0 (off) or a count of episodes, got -1" in capsys.readouterr().err
 
 
 def test_table_averages_the_seeds_that_reached_each_step(tmp_path):
