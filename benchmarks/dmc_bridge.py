@@ -101,6 +101,9 @@ class ReturnEvaluator:
         self.env, self.episodes = env, episodes
 
     def __call__(self, policy, step: int) -> dict:
+        return {"return": statistics.mean(self.episode_returns(policy))}
+
+    def episode_returns(self, policy) -> list[float]:
         returns = []
         for _ in range(self.episodes):
             obs, _ = self.env.reset()
@@ -110,7 +113,7 @@ class ReturnEvaluator:
                 total += reward
                 done = terminated or truncated
             returns.append(total)
-        return {"return": statistics.mean(returns)}
+        return returns
 
     def state_dict(self) -> dict:
         return {"env_rng": get_rng_state(self.env.np_random)}
@@ -187,28 +190,27 @@ FINAL_EVAL_SEED = 20_000
 """the final re-evaluation's env seeds: FINAL_EVAL_SEED + seed, apart from training's and the checkpoints' 10,000 + seed"""
 
 
-def final_returns(run_dir: str | Path, task: str, seed: int, episodes: int) -> list[float]:
-    """Returns of `episodes` greedy episodes of the run's last checkpoint on an env of their own.
+def final_returns(run_dir: str | Path, task: str, seed: int, step: int, episodes: int) -> list[float]:
+    """Returns of `episodes` greedy episodes of the run's checkpoint at `step` (its last) on an env
+    of their own.
 
     Ten episodes per checkpoint leave each figure noisy (a target near the base is missed where
     the rest are held); this is the same policy measured on more. Kept in final_eval.json."""
-    from agents import DDPG, DDPGConfig
     from arm_mj.run import checkpoint
-    from arm_mj.run.policy import GreedyPolicy
+    from arm_mj.run.policy import GreedyPolicy, agent_from_state
 
     path = Path(run_dir) / "final_eval.json"
-    state = checkpoint.load(Path(run_dir) / "checkpoint.pt")
     if path.exists():
         done = json.loads(path.read_text())
-        if done["step"] == state["step"] and len(done["returns"]) == episodes:
+        if done["step"] == step and len(done["returns"]) == episodes:
             return done["returns"]
-    env = DmControlEnv("reacher", task, FINAL_EVAL_SEED + seed)
-    agent = DDPG(state["obs_dim"], env.action_space.low, env.action_space.high,
-                 DDPGConfig.from_dict(state["agent"]["config"]), device="cpu")
-    agent.load_state_dict(state["agent"])
-    evaluate = ReturnEvaluator(env, 1)
-    returns = [evaluate(GreedyPolicy(agent), state["step"])["return"] for _ in range(episodes)]
-    write_json(path, {"step": state["step"], "returns": returns})
+    state = checkpoint.load(Path(run_dir) / "checkpoint.pt")
+    if state["step"] != step:
+        raise RunMismatchError(f"{run_dir}/checkpoint.pt is at step {state['step']:,}, not the budget {step:,}: "
+                               f"finish the run (the same command without --final-episodes) first")
+    evaluator = ReturnEvaluator(DmControlEnv("reacher", task, FINAL_EVAL_SEED + seed), episodes)
+    returns = evaluator.episode_returns(GreedyPolicy(agent_from_state(state, evaluator.env.action_space)))
+    write_json(path, {"step": step, "returns": returns})
     return returns
 
 
@@ -221,7 +223,7 @@ def final_table(directory: str | Path, tasks, budget: int, episodes: int) -> str
             done = json.loads(results.read_text())
             if str(budget) not in done["returns"]:
                 continue
-            returns = final_returns(results.parent, task, done["seed"], episodes)
+            returns = final_returns(results.parent, task, done["seed"], budget, episodes)
             means.append(statistics.mean(returns))
             cells.append(f"s{done['seed']}: {means[-1]:.0f} ({sum(r < 500 for r in returns)})")
         lines.append(f"| reacher-{task} | {' / '.join(cells) or '–'} | {_over_seeds(means)} |")

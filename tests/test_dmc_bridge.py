@@ -54,7 +54,7 @@ def test_a_cut_short_run_resumes_to_the_same_returns(tmp_path, capsys):
 def test_the_final_policy_is_measured_again_on_fresh_episodes(tmp_path):
     run(BridgeRun("easy", 0, (1000,), eval_episodes=1, save_every=1000, agent=TINY), tmp_path)
     run(BridgeRun("easy", 1, (500,), eval_episodes=1, save_every=500, agent=TINY), tmp_path)  # short of the budget
-    returns = final_returns(tmp_path / "reacher-easy-s0", "easy", 0, 2)
+    returns = final_returns(tmp_path / "reacher-easy-s0", "easy", 0, 1000, 2)
     assert len(returns) == 2 and all(0.0 <= r <= 1000.0 for r in returns)
     saved = json.loads((tmp_path / "reacher-easy-s0" / "final_eval.json").read_text())
     assert saved == {"step": 1000, "returns": returns}
@@ -63,6 +63,8 @@ def test_the_final_policy_is_measured_again_on_fresh_episodes(tmp_path):
     assert text[2] == (f"| reacher-easy | s0: {mean:.0f} ({sum(r < 500 for r in returns)}) "
                        f"| {mean:.0f} [{mean:.0f}, {mean:.0f}], mean {mean:.0f} (1 seed) |")
     assert text[3] == "| reacher-hard | – | – |"
+    with pytest.raises(ValueError, match=r"at step 500, not the budget 1,000: finish the run"):
+        final_returns(tmp_path / "reacher-easy-s1", "easy", 1, 1000, 2)
     # Read back, not measured again: a changed file is what the table shows.
     (tmp_path / "reacher-easy-s0" / "final_eval.json").write_text(json.dumps({"step": 1000, "returns": [600.0, 400.0]}))
     assert final_table(tmp_path, ["easy"], 1000, 2).splitlines()[2].startswith("| reacher-easy | s0: 500 (1) |")

@@ -51,7 +51,12 @@ def load_policy(checkpoint_path, device: str | None = "cpu"):
             f"checkpoint {checkpoint_path} was trained with {state['obs_dim']} observations but "
             f"{cfg.model} ({cfg.mode}) gives {env.observation_space.shape[0]}: the model file changed"
         )
-    agent = DDPG(state["obs_dim"], env.action_space.low, env.action_space.high,
+    return GreedyPolicy(agent_from_state(state, env.action_space, device)), env, cfg
+
+
+def agent_from_state(state: dict, action_space, device: str | None = "cpu") -> DDPG:
+    """The trained agent in a loaded checkpoint, for an env with `action_space`."""
+    agent = DDPG(state["obs_dim"], action_space.low, action_space.high,
                  DDPGConfig.from_dict(state["agent"]["config"]), device=device)
     agent.load_state_dict(state["agent"])
-    return GreedyPolicy(agent), env, cfg
+    return agent
