@@ -34,7 +34,7 @@ def model(n: int) -> str:
 
 
 def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
-    budget = QUICK_STEPS if quick else None  # None: the plain command's budget for that n (100,000 per link beyond one)
+    budget = QUICK_STEPS if quick else None  # None: the plain command's budget for that n and mode (arm_mj.run.config.DEFAULT_STEPS)
     episodes = QUICK_EPISODES if quick else 100
     # Seed-major: a sweep stopped early has every row's first seed before any row's second.
     return [Cell(model(n), mode, seed, budget, eval_episodes=episodes, label=f"{n} links {mode}")
