@@ -216,18 +216,20 @@ def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
 
 
-def test_generated_arms_train_100k_steps_per_link_beyond_the_first_but_the_4_link_torque_arm_600k():
+def test_generated_arms_train_100k_steps_per_link_beyond_the_first_but_the_4_link_kinematic_and_torque_arms_600k():
     from arm_mj.run.config import TrainConfig
 
     for n, name in ((4, "four_link"), (5, "five_link"), (8, "eight_link")):
         for mode in ("kinematic", "position", "torque"):
-            if (name, mode) == ("four_link", "torque"):
+            if (name, mode) in (("four_link", "kinematic"), ("four_link", "torque")):
                 continue
             resolved = TrainConfig(model=name, mode=mode).resolved()
             assert resolved.total_steps == 100_000 * (n - 1), (name, mode)
             assert resolved.eval_every == 10_000 * (n - 1)
-    four_torque = TrainConfig(model="four_link", mode="torque").resolved()
-    assert (four_torque.total_steps, four_torque.eval_every) == (600_000, 60_000)
+    for mode in ("kinematic", "torque"):
+        four = TrainConfig(model="four_link", mode=mode).resolved()
+        assert (four.total_steps, four.eval_every) == (600_000, 60_000), mode
+    assert TrainConfig(model="four_link", mode="position").resolved().total_steps == 300_000
     assert TrainConfig(model="three_link", mode="torque").resolved().total_steps == 150_000  # hand-made: its own
 
 

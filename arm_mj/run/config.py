@@ -19,6 +19,7 @@ DEFAULT_STEPS = {
     **{(f"{word}_link", mode): 100_000 * (n - 1)
        for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
        for mode in ("kinematic", "position", "torque")},
+    ("four_link", "kinematic"): 600_000,
     ("four_link", "torque"): 600_000,
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches; the 2- and
@@ -27,9 +28,9 @@ DEFAULT_STEPS = {
 4-link curves were still rising, and from 150k to 300k steps a seed went from 69.4 to 83.0 % held-out
 success (kinematic) and from 77.8 to 88.6 % (torque; RESULTS, "0.7.0"); 250,000 for the 3-link kinematic
 arm, whose three seeds went from 89.6 / 89.6 / 93.4 % at 150k to 93.6 / 93.6 / 94.2 % (RESULTS, "0.9.0");
-600,000 for the 4-link torque arm, whose three seeds went from 85.2 / 87.2 / 80.6 % at 300k to
-91.8 / 91.2 / 83.6 % at 600k (500 goals); the 4-link kinematic arm keeps 300k, its seed 0 gaining 1.8
-points from 300k to 600k (RESULTS, "0.13.0")"""
+600,000 for the 4-link kinematic and torque arms, whose three seeds went from 84.6 / 83.0 / 85.0 % and
+85.2 / 87.2 / 80.6 % at 300k to 86.4 / 90.0 / 86.8 % and 91.8 / 91.2 / 83.6 % at 600k (500 goals;
+RESULTS, "0.13.0"; the position arm, not run that far, keeps the rule)"""
 
 MIN_EVAL_EVERY = 5_000
 """floor on the default evaluation interval: one held-out evaluation costs up to
