@@ -219,17 +219,12 @@ def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_
 def test_generated_arms_train_100k_steps_per_link_beyond_the_first_but_the_4_link_kinematic_and_torque_arms_600k():
     from arm_mj.run.config import TrainConfig
 
+    longer = {("four_link", "kinematic"): 600_000, ("four_link", "torque"): 600_000}
     for n, name in ((4, "four_link"), (5, "five_link"), (8, "eight_link")):
         for mode in ("kinematic", "position", "torque"):
-            if (name, mode) in (("four_link", "kinematic"), ("four_link", "torque")):
-                continue
+            steps = longer.get((name, mode), 100_000 * (n - 1))
             resolved = TrainConfig(model=name, mode=mode).resolved()
-            assert resolved.total_steps == 100_000 * (n - 1), (name, mode)
-            assert resolved.eval_every == 10_000 * (n - 1)
-    for mode in ("kinematic", "torque"):
-        four = TrainConfig(model="four_link", mode=mode).resolved()
-        assert (four.total_steps, four.eval_every) == (600_000, 60_000), mode
-    assert TrainConfig(model="four_link", mode="position").resolved().total_steps == 300_000
+            assert (resolved.total_steps, resolved.eval_every) == (steps, steps // 10), (name, mode)
     assert TrainConfig(model="three_link", mode="torque").resolved().total_steps == 150_000  # hand-made: its own
 
 

@@ -19,6 +19,7 @@ DEFAULT_STEPS = {
     **{(f"{word}_link", mode): 100_000 * (n - 1)
        for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
        for mode in ("kinematic", "position", "torque")},
+    # Later keys win: the 4-link arm past the per-link rule, where its curves still rose (below).
     ("four_link", "kinematic"): 600_000,
     ("four_link", "torque"): 600_000,
 }
