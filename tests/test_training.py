@@ -216,10 +216,11 @@ def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
 
 
-def test_generated_arms_train_100k_steps_per_link_beyond_the_first_but_the_4_link_kinematic_and_torque_arms_600k():
+def test_generated_arms_train_100k_steps_per_link_beyond_the_first_but_the_4_and_5_link_kinematic_and_torque_arms_200k():
     from arm_mj.run.config import TrainConfig
 
-    longer = {("four_link", "kinematic"): 600_000, ("four_link", "torque"): 600_000}
+    longer = {(name, mode): 200_000 * (n - 1) for n, name in ((4, "four_link"), (5, "five_link"))
+              for mode in ("kinematic", "torque")}
     for n, name in ((4, "four_link"), (5, "five_link"), (8, "eight_link")):
         for mode in ("kinematic", "position", "torque"):
             steps = longer.get((name, mode), 100_000 * (n - 1))

@@ -19,9 +19,11 @@ DEFAULT_STEPS = {
     **{(f"{word}_link", mode): 100_000 * (n - 1)
        for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
        for mode in ("kinematic", "position", "torque")},
-    # Later keys win: the 4-link arm past the per-link rule, where its curves still rose (below).
+    # Later keys win: the 4- and 5-link arms past the per-link rule, where their curves still rose (below).
     ("four_link", "kinematic"): 600_000,
     ("four_link", "torque"): 600_000,
+    ("five_link", "kinematic"): 800_000,
+    ("five_link", "torque"): 800_000,
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches; the 2- and
 3-link curves were still rising at 0.4.0's 40k and 100k, and the faster update of 0.5.0 pays for more);
@@ -31,7 +33,10 @@ success (kinematic) and from 77.8 to 88.6 % (torque; RESULTS, "0.7.0"); 250,000 
 arm, whose three seeds went from 89.6 / 89.6 / 93.4 % at 150k to 93.6 / 93.6 / 94.2 % (RESULTS, "0.9.0");
 600,000 for the 4-link kinematic and torque arms, whose three seeds went from 84.6 / 83.0 / 85.0 % and
 85.2 / 87.2 / 80.6 % at 300k to 86.4 / 90.0 / 86.8 % and 91.8 / 91.2 / 83.6 % at 600k (500 goals;
-RESULTS, "0.13.0"; the position arm, not run that far, keeps the rule)"""
+RESULTS, "0.13.0"; the position arm, not run that far, keeps the rule); 800,000 for the 5-link
+kinematic and torque arms, whose three seeds went from 75.2 / 64.4 / 81.8 % and 71.2 / 81.2 / 67.2 %
+at 400k to 81.2 / 81.0 / 84.2 % and 85.8 / 82.2 / 78.6 % at 800k (RESULTS, "0.14.0"), their 100-goal
+curves moving by -4 to +9 points from 640k to 800k, within about two standard errors of 100 goals"""
 
 MIN_EVAL_EVERY = 5_000
 """floor on the default evaluation interval: one held-out evaluation costs up to
