@@ -35,8 +35,8 @@ arm, whose three seeds went from 89.6 / 89.6 / 93.4 % at 150k to 93.6 / 93.6 / 9
 85.2 / 87.2 / 80.6 % at 300k to 86.4 / 90.0 / 86.8 % and 91.8 / 91.2 / 83.6 % at 600k (500 goals;
 RESULTS, "0.13.0"; the position arm, not run that far, keeps the rule); 800,000 for the 5-link
 kinematic and torque arms, whose three seeds went from 75.2 / 64.4 / 81.8 % and 71.2 / 81.2 / 67.2 %
-at 400k to 81.2 / 81.0 / 84.2 % and 85.8 / 82.2 / 78.6 % at 800k (RESULTS, "0.14.0"), their 100-goal
-curves moving by -4 to +9 points from 640k to 800k, within about two standard errors of 100 goals"""
+at 400k to 81.2 / 81.0 / 84.2 % and 85.8 / 82.2 / 78.6 % at 800k, their 100-goal curves level from
+about 640k (RESULTS, "0.14.0")"""
 
 MIN_EVAL_EVERY = 5_000
 """floor on the default evaluation interval: one held-out evaluation costs up to
