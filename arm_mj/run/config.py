@@ -33,7 +33,8 @@ success (kinematic) and from 77.8 to 88.6 % (torque; RESULTS, "0.7.0"); 250,000 
 arm, whose three seeds went from 89.6 / 89.6 / 93.4 % at 150k to 93.6 / 93.6 / 94.2 % (RESULTS, "0.9.0");
 600,000 for the 4-link kinematic and torque arms, whose three seeds went from 84.6 / 83.0 / 85.0 % and
 85.2 / 87.2 / 80.6 % at 300k to 86.4 / 90.0 / 86.8 % and 91.8 / 91.2 / 83.6 % at 600k (500 goals;
-RESULTS, "0.13.0"; the position arm, not run that far, keeps the rule); 800,000 for the 5-link
+RESULTS, "0.13.0"; the position arm keeps the rule: resumed to 600k it gained 0.7 points of mean,
+84.8 to 85.5 %, RESULTS "0.14.0"); 800,000 for the 5-link
 kinematic and torque arms, whose three seeds went from 75.2 / 64.4 / 81.8 % and 71.2 / 81.2 / 67.2 %
 at 400k to 81.2 / 81.0 / 84.2 % and 85.8 / 82.2 / 78.6 % at 800k, their 100-goal curves level from
 about 640k (RESULTS, "0.14.0")"""
