@@ -9,6 +9,16 @@ from pathlib import Path
 
 from agents import DDPGConfig
 
+def _generated_arm_steps(n: int, mode: str) -> int:
+    """The plain budget of a generated n-link arm: 100,000 steps per link beyond the first, and
+    200,000 for the 4- and 5-link kinematic and torque arms, whose curves still rose at the 100k rule
+    and level off by twice it (4 links: 84.2 / 84.3 % mean at 300k, 87.7 / 88.9 % at 600k; 5 links:
+    73.8 / 73.2 % at 400k, 82.1 / 82.2 % at 800k; 500 goals, RESULTS "0.13.0" and "0.14.0"). The
+    4-link position arm keeps the rule: resumed to 600k it gained 0.7 points of mean (RESULTS "0.14.0")."""
+    per_link = 200_000 if n in (4, 5) and mode in ("kinematic", "torque") else 100_000
+    return per_link * (n - 1)
+
+
 DEFAULT_STEPS = {
     ("two_link", "kinematic"): 60_000,
     ("two_link", "position"): 60_000,
@@ -16,28 +26,16 @@ DEFAULT_STEPS = {
     ("three_link", "kinematic"): 250_000,
     ("three_link", "position"): 150_000,
     ("three_link", "torque"): 150_000,
-    **{(f"{word}_link", mode): 100_000 * (n - 1)
+    **{(f"{word}_link", mode): _generated_arm_steps(n, mode)
        for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
        for mode in ("kinematic", "position", "torque")},
-    # Later keys win: the 4- and 5-link arms past the per-link rule, where their curves still rose (below).
-    ("four_link", "kinematic"): 600_000,
-    ("four_link", "torque"): 600_000,
-    ("five_link", "kinematic"): 800_000,
-    ("five_link", "torque"): 800_000,
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches; the 2- and
 3-link curves were still rising at 0.4.0's 40k and 100k, and the faster update of 0.5.0 pays for more);
-100,000 steps per link beyond the first for the generated arms of 4 to 8 links: at 0.4.0's 50,000 the
-4-link curves were still rising, and from 150k to 300k steps a seed went from 69.4 to 83.0 % held-out
-success (kinematic) and from 77.8 to 88.6 % (torque; RESULTS, "0.7.0"); 250,000 for the 3-link kinematic
-arm, whose three seeds went from 89.6 / 89.6 / 93.4 % at 150k to 93.6 / 93.6 / 94.2 % (RESULTS, "0.9.0");
-600,000 for the 4-link kinematic and torque arms, whose three seeds went from 84.6 / 83.0 / 85.0 % and
-85.2 / 87.2 / 80.6 % at 300k to 86.4 / 90.0 / 86.8 % and 91.8 / 91.2 / 83.6 % at 600k (500 goals;
-RESULTS, "0.13.0"; the position arm keeps the rule: resumed to 600k it gained 0.7 points of mean,
-84.8 to 85.5 %, RESULTS "0.14.0"); 800,000 for the 5-link
-kinematic and torque arms, whose three seeds went from 75.2 / 64.4 / 81.8 % and 71.2 / 81.2 / 67.2 %
-at 400k to 81.2 / 81.0 / 84.2 % and 85.8 / 82.2 / 78.6 % at 800k, their 100-goal curves level from
-about 640k (RESULTS, "0.14.0")"""
+250,000 for the 3-link kinematic arm, whose three seeds went from 89.6 / 89.6 / 93.4 % at 150k to
+93.6 / 93.6 / 94.2 % (RESULTS, "0.9.0"); the generated arms of 4 to 8 links by `_generated_arm_steps`:
+at 0.4.0's 50,000 steps per link the 4-link curves were still rising, and from 150k to 300k a seed went
+from 69.4 to 83.0 % held-out success (kinematic) and from 77.8 to 88.6 % (torque; RESULTS, "0.7.0")"""
 
 MIN_EVAL_EVERY = 5_000
 """floor on the default evaluation interval: one held-out evaluation costs up to
