@@ -14,8 +14,9 @@ machine's own fp32 and bf16 matmul rates set for the same FLOPs, all in one
 process, 1 torch thread, round-robin repeats, medians.
 
 threads: steps/s of `python -m arm_mj.train` (2-link kinematic, 6,000 steps,
-4,000 of them learning) with 1 and 2 torch threads, alone and beside one busy
-core (`python -c "while True: pass"`).
+4,000 of them learning) with 1 and 2 torch threads and with the default
+`--threads 0` (the count picked while training, agents/threads.py), alone and
+beside one busy core (`python -c "while True: pass"`).
 
 time-to-success: wall time (evaluation excluded) until the held-out success
 (the same 100 goals) first reaches the threshold on the 2-link torque arm, for
@@ -169,7 +170,7 @@ def _plain_command_rate(threads: int, busy: bool) -> float:
             command = [sys.executable, "-m", "arm_mj.train", "--model", "two_link", "--mode", "kinematic",
                        "--total-steps", "6000", "--eval-every", "6000", "--eval-episodes", "1",
                        "--learning-starts", "2000", "--threads", str(threads), "--out", f"{out}/run", "--no-progress"]
-            env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+            env = dict(os.environ, OMP_NUM_THREADS=str(threads or os.cpu_count()))
             subprocess.run(command, check=True, capture_output=True, env=env)
             import json
 
@@ -183,16 +184,18 @@ def _plain_command_rate(threads: int, busy: bool) -> float:
 
 def threads(args) -> None:
     rows = []
-    for n in (1, 2):
+    for n in (1, 2, 0):
         alone = statistics.median(_plain_command_rate(n, False) for _ in range(args.repeats))
         beside = statistics.median(_plain_command_rate(n, True) for _ in range(args.repeats))
         rows.append((n, alone, beside))
     print(f"\nthe plain command (2-link kinematic, 6,000 steps, 4,000 learning, defaults), steps/s, "
           f"median of {args.repeats}\n")
-    print("| torch threads | alone | beside one busy core | kept |")
-    print("|---:|---:|---:|---:|")
+    print("| torch threads (--threads) | alone | beside one busy core | kept | of the fastest alone |")
+    print("|---|---:|---:|---:|---:|")
+    best_alone = max(alone for _, alone, _ in rows)
     for n, alone, beside in rows:
-        print(f"| {n} | {alone:,.0f} | {beside:,.0f} | {beside / alone:.0%} |")
+        name = n or f"0: picked while training (up to {os.cpu_count()})"
+        print(f"| {name} | {alone:,.0f} | {beside:,.0f} | {beside / alone:.0%} | {beside / best_alone:.0%} |")
 
 
 # --- time to success ----------------------------------------------------------------------

@@ -100,9 +100,10 @@ class TrainConfig:
     """arms stepped together (a vector env), each step one batched actor forward; 1: a single env"""
     device: str | None = None
     """torch device (None: cuda when available, else cpu)"""
-    threads: int = 1
-    """torch CPU threads of the learner: 1 keeps its speed when another process is busy beside it
-    (2 threads ran 13x slower beside one busy core here; benchmarks/RESULTS.md)"""
+    threads: int = 0
+    """torch CPU threads of the learner's updates; 0: picked while training by timing them, between
+    one and torch's thread count (OMP_NUM_THREADS or the cores): all the cores are faster on an idle
+    machine, one when another process is busy beside it (agents/threads.py); any count learns the same"""
     video: bool = False
     """write a short evaluation clip at each evaluation (needs off-screen OpenGL)"""
 
@@ -115,7 +116,7 @@ class TrainConfig:
         if self.goal_mode not in GOAL_MODES:
             raise ValueError(f"goal_mode must be one of {', '.join(GOAL_MODES)}, got {self.goal_mode!r}")
         for name, low in (("total_steps", 1), ("seed", 0), ("eval_every", 1), ("eval_episodes", 1),
-                          ("checkpoint_every", 1), ("hold_steps", 0), ("num_envs", 1), ("threads", 1)):
+                          ("checkpoint_every", 1), ("hold_steps", 0), ("num_envs", 1), ("threads", 0)):
             value = getattr(self, name)
             if value is None and name in ("total_steps", "eval_every"):
                 continue

@@ -9,6 +9,7 @@ only those two differ between them.
 from __future__ import annotations
 
 import collections
+import contextlib
 import csv
 import dataclasses
 import json
@@ -21,6 +22,7 @@ import numpy as np
 
 from agents import DDPG, DDPGConfig, ReplayBuffer
 from agents.rng import get_rng_state, set_rng_state
+from agents.threads import ThreadTuner
 from arm_mj.run import checkpoint
 from arm_mj.run.policy import GreedyPolicy
 from arm_mj.run.rundir import RunLock, check_fresh
@@ -72,6 +74,8 @@ class RunResult:
     """time in steps that updated the agent, evaluations excluded, summed over resumes"""
     eval_time_s: float
     """time in evaluations, summed over resumes"""
+    update_threads: dict[int, int] = dataclasses.field(default_factory=dict)
+    """updates run on each torch thread count, this call's (a resume's own); empty when no tuner picked them"""
 
 
 class Collector:
@@ -234,6 +238,7 @@ def train_agent(
     buffer_capacity: int | None = None,
     progress: bool = True,
     on_evaluation: Callable[[int, dict, float], bool | None] | None = None,
+    thread_tuner: ThreadTuner | None = None,
 ) -> RunResult:
     """Train DDPG on `make_env()` under `schedule`, writing into `out`.
 
@@ -246,6 +251,8 @@ def train_agent(
     `on_evaluation(step, summary, train_time_s)` is called after each evaluation
     (train_time_s: the run's time so far, evaluations excluded); a true return
     ends the run there.
+    `thread_tuner` times the updates and picks torch's thread count for them (None: leave
+    it as it is); any count gives the same numbers.
     `seed_env_reset`: the training env's first reset is reset(seed=seed); False
     keeps the env's own seeding (a dm_control task is seeded at construction).
     A new run refuses a directory that holds one; one process at a time holds
@@ -258,11 +265,11 @@ def train_agent(
         return _train_locked(make_env, agent_cfg, evaluator, out, schedule, seed=seed, seed_env_reset=seed_env_reset,
                              device=device, resume=resume, run_config=run_config, metadata=metadata,
                              buffer_capacity=buffer_capacity,
-                             progress=progress, on_evaluation=on_evaluation)
+                             progress=progress, on_evaluation=on_evaluation, thread_tuner=thread_tuner)
 
 
 def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_env_reset, device, resume, run_config,
-                  metadata, buffer_capacity, progress, on_evaluation) -> RunResult:
+                  metadata, buffer_capacity, progress, on_evaluation, thread_tuner) -> RunResult:
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
 
@@ -358,6 +365,7 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
         return summary, stop
 
     cfg = agent_cfg
+    timed_update = thread_tuner if thread_tuner is not None else contextlib.nullcontext()
     bar = tqdm(total=schedule.total_steps, initial=step, disable=not progress, unit="step", dynamic_ncols=True)
     last_eval = None
     while step < schedule.total_steps:
@@ -369,7 +377,9 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
         if step >= cfg.learning_starts:
             update_credit += cfg.updates_per_step * collector.num_envs
             while update_credit >= 1.0:
-                losses = agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
+                batch = buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma)
+                with timed_update:
+                    losses = agent.update(batch)
                 update_credit -= 1.0
         if learning:
             learning_time += time.perf_counter() - step_started
@@ -417,4 +427,5 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     writer.close()
     env.close()
     evaluator.close()
-    return RunResult(step, episode, eval_csv.rows, wall(), learning_time, eval_time)
+    return RunResult(step, episode, eval_csv.rows, wall(), learning_time, eval_time,
+                     dict(thread_tuner.updates_on) if thread_tuner is not None else {})

@@ -9,6 +9,7 @@ import functools
 from pathlib import Path
 
 from agents import DDPGConfig
+from agents.threads import ThreadTuner
 from arm_mj.env.gym_env import make_env, make_vector_env
 from arm_mj.env.models import load_arm
 from arm_mj.run import checkpoint, plots
@@ -61,14 +62,16 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
     """Train, evaluate and checkpoint into cfg.out; returns the summary also written to summary.json."""
     cfg = cfg.resolved()
     run_dir = Path(cfg.out)
-    if cfg.device is not None and cfg.device.startswith("cuda"):
-        import torch
-
-        if not torch.cuda.is_available():
-            raise ValueError(f"device {cfg.device!r}: torch sees no CUDA device here; pass --device cpu")
     import torch
 
-    torch.set_num_threads(cfg.threads)
+    if cfg.device is not None and cfg.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device {cfg.device!r}: torch sees no CUDA device here; pass --device cpu")
+    threads_before = torch.get_num_threads()
+    tuner = None
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    elif (cfg.device or ("cuda" if torch.cuda.is_available() else "cpu")) == "cpu":
+        tuner = ThreadTuner(torch.get_num_threads())
     arm = load_arm(cfg.model, cfg.mode)
     make_single_env = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
     eval_env = make_single_env()
@@ -78,13 +81,16 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
         env_factory = functools.partial(make_vector_env, cfg.model, cfg.mode, cfg.num_envs, **cfg.env_kwargs())
     evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos", make_single_env) if cfg.video
                  else HeldOutEvaluator(eval_env, cfg.eval_episodes, make_single_env))
-    result = train_agent(
-        env_factory, agent_cfg, evaluator, run_dir,
-        Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
-        seed=cfg.seed, device=cfg.device, resume=resume, run_config=dataclasses.asdict(cfg),
-        metadata={"model_path": arm.source, "model_fingerprint": arm.fingerprint()},
-        buffer_capacity=min(agent_cfg.buffer_size, transitions(cfg)), progress=progress,
-    )
+    try:
+        result = train_agent(
+            env_factory, agent_cfg, evaluator, run_dir,
+            Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
+            seed=cfg.seed, device=cfg.device, resume=resume, run_config=dataclasses.asdict(cfg),
+            metadata={"model_path": arm.source, "model_fingerprint": arm.fingerprint()},
+            buffer_capacity=min(agent_cfg.buffer_size, transitions(cfg)), progress=progress, thread_tuner=tuner,
+        )
+    finally:
+        torch.set_num_threads(threads_before)  # as the caller had it, whatever the run chose
     summary = summarize_run(cfg, agent_cfg, result)
     summary["plots"] = [str(p) for p in plots.plot_run(run_dir)]
     checkpoint.write_json(run_dir / "summary.json", summary)
@@ -107,6 +113,7 @@ def summarize_run(cfg: TrainConfig, agent_cfg: DDPGConfig, result: RunResult) ->
         "final_eval": {k: (float(v) if v not in ("", None) else None) for k, v in final.items()},
         "best_success_rate": max((rate for _, rate in rates), default=None),
         "steps_to_80pct_success": first_80,
+        "update_threads": {str(k): v for k, v in result.update_threads.items()},
         "checkpoint": str(Path(cfg.out) / "checkpoint.pt"),
         "config": {"train": dataclasses.asdict(cfg), "agent": agent_cfg.to_dict()},
     }

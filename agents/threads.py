@@ -1,0 +1,104 @@
+"""The learner's CPU thread count, picked while it trains by timing its own updates.
+
+On this project's 2-core machine two torch threads ran the update 1.3x as fast as one
+when the machine was otherwise idle, and 3-4x slower than one when another process kept
+one core busy: OpenMP waits on a thread the scheduler has taken away. Neither count is
+right for both cases, and a user's machine can change between them mid-run. A DDPG update
+gives the same numbers on any thread count (tested), so the count can change at any update
+without changing what is learned; this picks it by measurement.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Callable
+
+
+class ThreadTuner:
+    """Runs updates on the thread count that has been fastest lately.
+
+    Each update is timed. Every `period` updates it times `probe_updates` on the other
+    count; the faster median wins. A probe that loses doubles the period (up to
+    `max_period`), so a count that collapses costs little once known; a win resets it.
+    The current count is probed again at once when its recent median falls to a third
+    slower than it was when chosen (a busy neighbour arrived).
+
+    `set_threads` and `clock` are torch.set_num_threads and time.perf_counter unless
+    given (tests give their own).
+    """
+
+    def __init__(self, max_threads: int, *, probe_updates: int = 4, first_period: int = 50,
+                 max_period: int = 3200, recent: int = 8,
+                 set_threads: Callable[[int], None] | None = None, clock: Callable[[], float] = time.perf_counter):
+        if max_threads < 1:
+            raise ValueError(f"max_threads must be >= 1, got {max_threads}")
+        if set_threads is None:
+            import torch
+
+            set_threads = torch.set_num_threads
+        self.counts = (max_threads, 1) if max_threads > 1 else (1,)
+        self.probe_updates, self.first_period, self.max_period, self.recent = \
+            probe_updates, first_period, max_period, recent
+        self._set_threads, self._clock = set_threads, clock
+        self.current = self.counts[0]
+        self.updates_on = {count: 0 for count in self.counts}
+        """updates run on each thread count so far"""
+        self._times: list[float] = []  # the current count's latest update times
+        self._reference: float | None = None  # its median when it was chosen
+        self._period = first_period
+        self._since_probe = 0
+        self._probe: list[float] | None = None  # the other count's times while probing
+        self._started: float | None = None
+        self._set_threads(self.current)
+
+    @property
+    def threads(self) -> int:
+        """the thread count the next update runs on"""
+        return self._other() if self._probe is not None else self.current
+
+    def _other(self) -> int:
+        return self.counts[1] if self.current == self.counts[0] else self.counts[0]
+
+    def __enter__(self) -> "ThreadTuner":
+        self._started = self._clock()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        elapsed = self._clock() - self._started
+        self.updates_on[self.threads] += 1
+        if len(self.counts) > 1:
+            self._record(elapsed)
+
+    def _record(self, elapsed: float) -> None:
+        if self._probe is not None:
+            self._probe.append(elapsed)
+            if len(self._probe) >= self.probe_updates:
+                self._finish_probe()
+            return
+        self._times = (self._times + [elapsed])[-self.recent:]
+        self._since_probe += 1
+        if len(self._times) < self.recent:
+            return
+        now = statistics.median(self._times)
+        if self._reference is None:
+            self._reference = now
+        slowed = now > 1.33 * self._reference
+        if slowed or self._since_probe >= self._period:
+            if slowed:
+                self._period = self.first_period
+            self._probe = []
+            self._set_threads(self._other())
+
+    def _finish_probe(self) -> None:
+        probe, current = statistics.median(self._probe), statistics.median(self._times)
+        self._probe = None
+        self._since_probe = 0
+        if probe < current:
+            self.current = self._other()
+            self._times, self._reference = [], None
+            self._period = self.first_period
+        else:
+            # The current count stays; what it runs at now is its new normal.
+            self._reference = current
+            self._period = min(2 * self._period, self.max_period)
+        self._set_threads(self.current)

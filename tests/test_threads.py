@@ -1,0 +1,173 @@
+"""The learner's thread count: picked by timing the updates, and never changing what is learned."""
+import numpy as np
+import pytest
+import torch
+
+from agents import DDPG, DDPGConfig, fused
+from agents.threads import ThreadTuner
+
+
+class FakeMachine:
+    """A clock whose update times depend on the thread count: `rates[threads]` seconds per update."""
+
+    def __init__(self, rates: dict[int, float]):
+        self.rates, self.now, self.threads, self.calls = dict(rates), 0.0, None, []
+
+    def set_threads(self, n: int) -> None:
+        self.threads = n
+        self.calls.append(n)
+
+    def clock(self) -> float:
+        return self.now
+
+    def run(self, tuner: ThreadTuner, updates: int) -> list[int]:
+        used = []
+        for _ in range(updates):
+            with tuner:
+                used.append(self.threads)
+                self.now += self.rates[self.threads]
+        return used
+
+
+def _tuner(machine: FakeMachine, max_threads: int = 2) -> ThreadTuner:
+    return ThreadTuner(max_threads, set_threads=machine.set_threads, clock=machine.clock)
+
+
+def test_on_an_idle_machine_the_updates_run_on_all_threads_and_probe_one_rarely():
+    machine = FakeMachine({2: 0.020, 1: 0.028})
+    tuner = _tuner(machine)
+    used = machine.run(tuner, 5000)
+    assert machine.calls[0] == 2 and tuner.current == 2
+    # Probes of one thread, 4 updates each, after 50, 150, 350, 750, 1550 and 3150 updates on two:
+    # each probe that loses doubles the period.
+    assert used.count(1) == tuner.updates_on[1] == 4 * 6
+    assert tuner.updates_on[2] == 5000 - 24
+    assert used[50:54] == [1] * 4 and used[3150 + 20:3150 + 24] == [1] * 4
+
+
+def test_beside_a_busy_core_the_tuner_moves_to_one_thread_within_one_period():
+    machine = FakeMachine({2: 0.100, 1: 0.028})
+    tuner = _tuner(machine)
+    used = machine.run(tuner, 2000)
+    first_probe = 50
+    assert set(used[:first_probe]) == {2}
+    assert set(used[first_probe:first_probe + 4]) == {1}
+    assert tuner.current == 1
+    # From then on two threads are tried only in rare probes.
+    assert used[first_probe:].count(2) <= 4 * 6
+
+
+def test_a_neighbour_arriving_mid_run_sends_the_tuner_to_one_thread_without_waiting_for_the_period():
+    machine = FakeMachine({2: 0.020, 1: 0.028})
+    tuner = _tuner(machine)
+    machine.run(tuner, 1000)  # the period has grown to 800 updates
+    assert tuner.current == 2
+    machine.rates[2] = 0.100  # a busy process takes one core
+    used = machine.run(tuner, 30)
+    assert tuner.current == 1
+    assert used.count(2) <= 8  # about half a window of slow updates before the probe
+    machine.rates[2] = 0.020  # and leaves again
+    machine.run(tuner, 3000)
+    assert tuner.current == 2
+
+
+def test_a_single_thread_budget_is_left_alone():
+    machine = FakeMachine({1: 0.028})
+    tuner = _tuner(machine, max_threads=1)
+    assert set(machine.run(tuner, 300)) == {1}
+    assert tuner.updates_on == {1: 300}
+    with pytest.raises(ValueError, match="max_threads"):
+        ThreadTuner(0, set_threads=machine.set_threads)
+
+
+def test_the_update_gives_the_same_numbers_on_one_and_two_threads_and_on_a_changing_count():
+    """What makes it safe to change the count mid-run: the state after some updates is bit for bit the same."""
+    obs_dim, act_dim, batch = 13, 3, 4096
+    rng = np.random.default_rng(0)
+    batches = []
+    for _ in range(6):
+        from agents import ReplayBatch
+
+        batches.append(ReplayBatch(rng.normal(size=(batch, obs_dim)).astype(np.float32),
+                                   rng.uniform(-1, 1, (batch, act_dim)).astype(np.float32),
+                                   rng.normal(size=batch).astype(np.float32),
+                                   rng.normal(size=(batch, obs_dim)).astype(np.float32),
+                                   rng.random(batch) < 0.02, rng.random(batch) < 0.02))
+    before = torch.get_num_threads()
+
+    def train(counts):
+        agent = DDPG(obs_dim, -np.ones(act_dim), np.ones(act_dim), DDPGConfig(), device="cpu", seed=3)
+        losses = []
+        for b, n in zip(batches, counts):
+            torch.set_num_threads(n)
+            losses.append(agent.update(b))
+        return agent.state_dict(), losses
+
+    try:
+        one, one_losses = train([1] * 6)
+        for counts in ([2] * 6, [2, 1, 2, 2, 1, 1]):
+            other, other_losses = train(counts)
+            assert other_losses == one_losses
+            for net in ("actor", "critic", "actor_target", "critic_target", "obs_norm"):
+                for key, value in one[net].items():
+                    assert torch.equal(other[net][key], value), f"{counts}: {net}.{key} differs"
+            for optim in ("actor_optim", "critic_optim"):
+                for slot, state in one[optim]["state"].items():
+                    for key, value in state.items():
+                        assert torch.equal(other[optim]["state"][slot][key], value), f"{optim} {slot}.{key}"
+    finally:
+        torch.set_num_threads(before)
+
+
+@pytest.mark.skipif(not fused.AVAILABLE, reason="no oneDNN bf16 linear on this CPU")
+def test_the_relu_backward_on_int16_bits_keeps_exactly_what_threshold_backward_keeps():
+    torch.manual_seed(0)
+    y = torch.relu(torch.randn(512, 64)).to(torch.bfloat16)
+    y[0, :8] = torch.tensor([0.0, -0.0, 1e-40, 3.0e38, float("inf"), float("nan"), 0.0, 1.0], dtype=torch.bfloat16)
+    grad = torch.randn(512, 64).to(torch.bfloat16)
+    grad[1, :3] = torch.tensor([-0.0, float("inf"), float("nan")], dtype=torch.bfloat16)
+    want = torch.ops.aten.threshold_backward(grad, y, 0)
+    got = fused._relu_backward(grad, y)
+    assert got.dtype == torch.bfloat16
+    # Bit for bit, but for a NaN gradient passed through, whose payload the bf16 kernel changes.
+    nan = torch.isnan(want)
+    assert torch.equal(torch.isnan(got), nan) and nan.sum() == 1
+    assert torch.equal(got.view(torch.int16)[~nan], want.view(torch.int16)[~nan])
+
+
+def test_a_run_whose_tuner_switches_threads_every_few_updates_trains_the_same_run_as_one_thread(tmp_path, monkeypatch):
+    import csv
+    import functools
+
+    from arm_mj.run import training
+    from arm_mj.run.config import TrainConfig, default_agent_config
+
+    # A tuner that probes every 3 updates and so changes the count all the time.
+    monkeypatch.setattr(training, "ThreadTuner",
+                        functools.partial(ThreadTuner, first_period=3, max_period=3, probe_updates=2, recent=2))
+    agent_cfg = default_agent_config("kinematic", batch_size=512, learning_starts=320)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        runs = {}
+        for threads in (1, 0):
+            cfg = TrainConfig(total_steps=2400, eval_every=1200, eval_episodes=3, threads=threads,
+                              out=str(tmp_path / f"t{threads}"))
+            runs[threads] = training.train(cfg, agent_cfg, progress=False)
+        assert torch.get_num_threads() == 2  # given back as the caller had it
+    finally:
+        torch.set_num_threads(before)
+    assert runs[1]["update_threads"] == {}
+    used = runs[0]["update_threads"]
+    assert used["1"] > 10 and used["2"] > 10 and used["1"] + used["2"] == (2400 - 320) // 16 + 1
+
+    def rows(name, threads):
+        with open(tmp_path / f"t{threads}" / name) as f:
+            return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(f)]
+
+    for name in ("episodes.csv", "eval.csv"):
+        assert rows(name, 0) == rows(name, 1)
+    a = torch.load(tmp_path / "t0" / "checkpoint.pt", weights_only=True)["agent"]
+    b = torch.load(tmp_path / "t1" / "checkpoint.pt", weights_only=True)["agent"]
+    for net in ("actor", "critic"):
+        assert all(torch.equal(a[net][k], b[net][k]) for k in a[net])
