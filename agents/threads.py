@@ -27,7 +27,7 @@ class ThreadTuner:
     given (tests give their own).
     """
 
-    def __init__(self, max_threads: int, *, probe_updates: int = 4, first_period: int = 50,
+    def __init__(self, max_threads: int, *, probe_updates: int = 4, first_period: int = 16,
                  max_period: int = 3200, recent: int = 8,
                  set_threads: Callable[[int], None] | None = None, clock: Callable[[], float] = time.perf_counter):
         if max_threads < 1:

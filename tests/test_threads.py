@@ -38,18 +38,18 @@ def test_on_an_idle_machine_the_updates_run_on_all_threads_and_probe_one_rarely(
     tuner = _tuner(machine)
     used = machine.run(tuner, 5000)
     assert machine.calls[0] == 2 and tuner.current == 2
-    # Probes of one thread, 4 updates each, after 50, 150, 350, 750, 1550 and 3150 updates on two:
+    # Probes of one thread, 4 updates each, after 16, 48, 112, ..., 2032 and 4080 updates on two:
     # each probe that loses doubles the period.
-    assert used.count(1) == tuner.updates_on[1] == 4 * 6
-    assert tuner.updates_on[2] == 5000 - 24
-    assert used[50:54] == [1] * 4 and used[3150 + 20:3150 + 24] == [1] * 4
+    assert used.count(1) == tuner.updates_on[1] == 4 * 8
+    assert tuner.updates_on[2] == 5000 - 32
+    assert used[16:20] == [1] * 4 and used[4080 + 28:4080 + 32] == [1] * 4
 
 
 def test_beside_a_busy_core_the_tuner_moves_to_one_thread_within_one_period():
     machine = FakeMachine({2: 0.100, 1: 0.028})
     tuner = _tuner(machine)
     used = machine.run(tuner, 2000)
-    first_probe = 50
+    first_probe = 16
     assert set(used[:first_probe]) == {2}
     assert set(used[first_probe:first_probe + 4]) == {1}
     assert tuner.current == 1
@@ -60,7 +60,7 @@ def test_beside_a_busy_core_the_tuner_moves_to_one_thread_within_one_period():
 def test_a_neighbour_arriving_mid_run_sends_the_tuner_to_one_thread_without_waiting_for_the_period():
     machine = FakeMachine({2: 0.020, 1: 0.028})
     tuner = _tuner(machine)
-    machine.run(tuner, 1000)  # the period has grown to 800 updates
+    machine.run(tuner, 1000)  # the period has grown to 512 updates
     assert tuner.current == 2
     machine.rates[2] = 0.100  # a busy process takes one core
     used = machine.run(tuner, 30)
