@@ -17,11 +17,13 @@ from typing import Callable
 class ThreadTuner:
     """Runs updates on the thread count that has been fastest lately.
 
-    Each update is timed. Every `period` updates it times `probe_updates` on the other
-    count; the faster median wins. A probe that loses doubles the period (up to
-    `max_period`), so a count that collapses costs little once known; a win resets it.
-    The current count is probed again at once when its recent median falls to a third
-    slower than it was when chosen (a busy neighbour arrived).
+    It starts on one thread, the count that never collapses. Each update is timed. Every
+    `period` updates it times up to `probe_updates` on the other count; the faster median
+    wins. A probe update twice as slow as the current median ends the probe at once, so
+    trying a count that collapses costs one slow update. A probe that loses doubles the
+    period (up to `max_period`); a win resets it. The other count is probed at once when
+    the current one's recent median falls to a third slower than it was when chosen (a
+    busy neighbour arrived).
 
     `set_threads` and `clock` are torch.set_num_threads and time.perf_counter unless
     given (tests give their own).
@@ -36,7 +38,7 @@ class ThreadTuner:
             import torch
 
             set_threads = torch.set_num_threads
-        self.counts = (max_threads, 1) if max_threads > 1 else (1,)
+        self.counts = (1, max_threads) if max_threads > 1 else (1,)
         self.probe_updates, self.first_period, self.max_period, self.recent = \
             probe_updates, first_period, max_period, recent
         self._set_threads, self._clock = set_threads, clock
@@ -72,7 +74,7 @@ class ThreadTuner:
     def _record(self, elapsed: float) -> None:
         if self._probe is not None:
             self._probe.append(elapsed)
-            if len(self._probe) >= self.probe_updates:
+            if len(self._probe) >= self.probe_updates or elapsed > 2 * statistics.median(self._times):
                 self._finish_probe()
             return
         self._times = (self._times + [elapsed])[-self.recent:]

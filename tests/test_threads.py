@@ -33,28 +33,27 @@ def _tuner(machine: FakeMachine, max_threads: int = 2) -> ThreadTuner:
     return ThreadTuner(max_threads, set_threads=machine.set_threads, clock=machine.clock)
 
 
-def test_on_an_idle_machine_the_updates_run_on_all_threads_and_probe_one_rarely():
+def test_on_an_idle_machine_the_tuner_moves_to_all_threads_at_its_first_probe_and_tries_one_ever_more_rarely():
     machine = FakeMachine({2: 0.020, 1: 0.028})
     tuner = _tuner(machine)
     used = machine.run(tuner, 5000)
-    assert machine.calls[0] == 2 and tuner.current == 2
-    # Probes of one thread, 4 updates each, after 16, 48, 112, ..., 2032 and 4080 updates on two:
+    assert machine.calls[0] == 1  # it starts on the count that never collapses
+    assert used[:16] == [1] * 16 and used[16:20] == [2] * 4 and tuner.current == 2
+    # Then probes of one thread, 4 updates each, after 16, 48, 112, ..., 2032 and 4080 updates on two:
     # each probe that loses doubles the period.
-    assert used.count(1) == tuner.updates_on[1] == 4 * 8
-    assert tuner.updates_on[2] == 5000 - 32
-    assert used[16:20] == [1] * 4 and used[4080 + 28:4080 + 32] == [1] * 4
+    assert used[20:].count(1) == 4 * 8
+    assert tuner.updates_on == {1: 16 + 32, 2: 5000 - 48}
+    assert used[20 + 16:20 + 20] == [1] * 4 and used[20 + 4080 + 28:20 + 4080 + 32] == [1] * 4
 
 
-def test_beside_a_busy_core_the_tuner_moves_to_one_thread_within_one_period():
+def test_beside_a_busy_core_the_tuner_stays_on_one_thread_and_each_try_of_two_costs_one_update():
     machine = FakeMachine({2: 0.100, 1: 0.028})
     tuner = _tuner(machine)
     used = machine.run(tuner, 2000)
-    first_probe = 16
-    assert set(used[:first_probe]) == {2}
-    assert set(used[first_probe:first_probe + 4]) == {1}
     assert tuner.current == 1
-    # From then on two threads are tried only in rare probes.
-    assert used[first_probe:].count(2) <= 4 * 6
+    # One update on two threads after 16, 48, 112, 240, 496 and 1008 updates on one: a probe
+    # update twice as slow as the current median ends the probe.
+    assert [i for i, n in enumerate(used) if n == 2] == [16, 49, 114, 243, 500, 1013]
 
 
 def test_a_neighbour_arriving_mid_run_sends_the_tuner_to_one_thread_without_waiting_for_the_period():
