@@ -216,12 +216,12 @@ def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
 
 
-def test_generated_arms_train_100k_steps_per_link_beyond_the_first_200k_at_4_and_5_links_kinematic_and_torque():
+def test_generated_arms_train_100k_steps_per_link_beyond_the_first_200k_at_4_to_6_links_kinematic_and_torque():
     from arm_mj.run.config import TrainConfig
 
-    longer = {(name, mode): 200_000 * (n - 1) for n, name in ((4, "four_link"), (5, "five_link"))
+    longer = {(name, mode): 200_000 * (n - 1) for n, name in ((4, "four_link"), (5, "five_link"), (6, "six_link"))
               for mode in ("kinematic", "torque")}
-    for n, name in ((4, "four_link"), (5, "five_link"), (8, "eight_link")):
+    for n, name in ((4, "four_link"), (5, "five_link"), (6, "six_link"), (7, "seven_link"), (8, "eight_link")):
         for mode in ("kinematic", "position", "torque"):
             steps = longer.get((name, mode), 100_000 * (n - 1))
             resolved = TrainConfig(model=name, mode=mode).resolved()
