@@ -1,8 +1,9 @@
 """The learner's CPU thread count, picked while it trains by timing its own updates.
 
-On this project's 2-core machine two torch threads ran the update 1.3x as fast as one
-when the machine was otherwise idle, and 3-4x slower than one when another process kept
-one core busy: OpenMP waits on a thread the scheduler has taken away. Neither count is
+On this project's 2-core machine two torch threads ran the default update 1.3x as fast as
+one when the machine was otherwise idle, and the plain command at a fifth to a sixth of one
+thread's speed when another process kept one core busy: OpenMP waits on a thread the
+scheduler has taken away (benchmarks/RESULTS.md, "0.15.0"). Neither count is
 right for both cases, and a user's machine can change between them mid-run. A DDPG update
 gives the same numbers on any thread count (tested), so the count can change at any update
 without changing what is learned; this picks it by measurement.

@@ -103,9 +103,9 @@ class TrainConfig:
     device: str | None = None
     """torch device (None: cuda when available, else cpu)"""
     threads: int = 0
-    """torch CPU threads of the learner's updates; 0: picked while training by timing them, between
-    one and torch's thread count (OMP_NUM_THREADS or the cores): all the cores are faster on an idle
-    machine, one when another process is busy beside it (agents/threads.py); any count learns the same"""
+    """torch CPU threads of the learner's updates; 0: picked while training by timing them, one or
+    torch's thread count (OMP_NUM_THREADS or the cores): all the cores are faster on an idle machine,
+    one when another process is busy beside it (agents/threads.py); any count learns the same"""
     video: bool = False
     """write a short evaluation clip at each evaluation (needs off-screen OpenGL)"""
 
