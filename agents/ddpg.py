@@ -29,13 +29,18 @@ def bf16_is_fast(device: torch.device) -> bool:
     return "amx_bf16" in flags or "avx512_bf16" in flags
 
 
+def resolve_device(device=None) -> torch.device:
+    """The device a learner given `device` runs on: None is cuda where torch sees one, else cpu."""
+    if device is None:
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    return torch.device(device)
+
+
 class DDPG:
     def __init__(self, obs_dim: int, action_low, action_high,
                  config: DDPGConfig | None = None, device=None, seed: int = 0):
         self.config = cfg = config if config is not None else DDPGConfig()
-        if device is None:
-            device = "cuda" if torch.cuda.is_available() else "cpu"
-        self.device = torch.device(device)
+        self.device = resolve_device(device)
         self.action_low = np.asarray(action_low, dtype=np.float32).reshape(-1)
         self.action_high = np.asarray(action_high, dtype=np.float32).reshape(-1)
         self.act_dim = self.action_low.size

@@ -10,6 +10,7 @@ without changing what is learned; this picks it by measurement.
 """
 from __future__ import annotations
 
+import collections
 import statistics
 import time
 from typing import Callable
@@ -46,7 +47,7 @@ class ThreadTuner:
         self.current = self.counts[0]
         self.updates_on = {count: 0 for count in self.counts}
         """updates run on each thread count so far"""
-        self._times: list[float] = []  # the current count's latest update times
+        self._times = collections.deque(maxlen=recent)  # the current count's latest update times
         self._reference: float | None = None  # its median when it was chosen
         self._period = first_period
         self._since_probe = 0
@@ -78,7 +79,7 @@ class ThreadTuner:
             if len(self._probe) >= self.probe_updates or elapsed > 2 * statistics.median(self._times):
                 self._finish_probe()
             return
-        self._times = (self._times + [elapsed])[-self.recent:]
+        self._times.append(elapsed)
         self._since_probe += 1
         if len(self._times) < self.recent:
             return
@@ -98,7 +99,8 @@ class ThreadTuner:
         self._since_probe = 0
         if probe < current:
             self.current = self._other()
-            self._times, self._reference = [], None
+            self._times.clear()
+            self._reference = None
             self._period = self.first_period
         else:
             # The current count stays; what it runs at now is its new normal.

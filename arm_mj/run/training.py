@@ -9,6 +9,7 @@ import functools
 from pathlib import Path
 
 from agents import DDPGConfig
+from agents.ddpg import resolve_device
 from agents.threads import ThreadTuner
 from arm_mj.env.gym_env import make_env, make_vector_env
 from arm_mj.env.models import load_arm
@@ -70,7 +71,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
     tuner = None
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    elif (cfg.device or ("cuda" if torch.cuda.is_available() else "cpu")) == "cpu":
+    elif resolve_device(cfg.device).type == "cpu":
         tuner = ThreadTuner(torch.get_num_threads())
     arm = load_arm(cfg.model, cfg.mode)
     make_single_env = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
