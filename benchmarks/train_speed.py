@@ -29,6 +29,7 @@ vector step.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import subprocess
@@ -68,7 +69,23 @@ def _as_in_0_1_0(agent) -> None:
     agent.critic.requires_grad_ = lambda requires_grad=True: agent.critic
 
 
-def _update_rate(cfg, buffer, seconds: float, legacy: bool = False, unfused: bool = False) -> float:
+@contextlib.contextmanager
+def _bf16_relu_backward():
+    """Undo 0.15.0's change: the fused layers' ReLU backward as threshold_backward on bf16, not on its int16 bits."""
+    import torch
+
+    from agents import fused
+
+    int16 = fused._relu_backward
+    fused._relu_backward = lambda grad, y: torch.ops.aten.threshold_backward(grad, y, 0)
+    try:
+        yield
+    finally:
+        fused._relu_backward = int16
+
+
+def _update_rate(cfg, buffer, seconds: float, legacy: bool = False, unfused: bool = False,
+                 bf16_relu_backward: bool = False) -> float:
     from agents import DDPG
 
     agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), cfg, device="cpu")
@@ -76,13 +93,14 @@ def _update_rate(cfg, buffer, seconds: float, legacy: bool = False, unfused: boo
         _as_in_0_1_0(agent)
     if unfused:
         _unfused(agent)
-    for _ in range(3):  # warm-up: allocator and oneDNN kernels
-        agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
-    done, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
-        done += 1
-    return done * cfg.batch_size / (time.perf_counter() - start)
+    with _bf16_relu_backward() if bf16_relu_backward else contextlib.nullcontext():
+        for _ in range(3):  # warm-up: allocator and oneDNN kernels
+            agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
+        done, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
+            done += 1
+        return done * cfg.batch_size / (time.perf_counter() - start)
 
 
 def _flops_per_sample(cfg) -> float:
@@ -138,6 +156,7 @@ def updates(args) -> None:
         "0.9.0's layer-norm update (no layer fused)": DDPGConfig(norm="layer"),
         "0.1.0's update at the defaults (plain ReLUs, critic weight gradients)": default,
         "0.8.0's update at the defaults (linear and ReLU unfused)": default,
+        "0.14.0's update at the defaults (ReLU backward on bf16)": default,
         # The bridge's smaller, more frequent update (one of 512 per 2 transitions, 3-step targets).
         "the dm_control bridge's agent (batch 512)": DDPGConfig(**dict(BRIDGE_AGENT)),
     }
@@ -147,7 +166,8 @@ def updates(args) -> None:
     for _ in range(args.repeats):
         for name, cfg in rows.items():
             rates[name].append(_update_rate(cfg, buffer, args.seconds, legacy=name.startswith("0.1.0"),
-                                             unfused=name.startswith(("0.8.0", "0.9.0"))))
+                                             unfused=name.startswith(("0.8.0", "0.9.0")),
+                                             bf16_relu_backward=name.startswith("0.14.0")))
         limits["fp32 matmul limit"].append(_matmul_rate(torch.float32, default.batch_size, args.seconds) / flops)
         limits["bf16 matmul limit"].append(_matmul_rate(torch.bfloat16, default.batch_size, args.seconds) / flops)
     base = rates["0.1.0: eager fp32, batch 256"]
