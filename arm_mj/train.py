@@ -86,8 +86,9 @@ def main(argv=None) -> int:
     else:
         ignore_gl_setting()
     from arm_mj.run.config import default_agent_config
-    from arm_mj.run.training import resume_config, train
 
+    # The learner (torch, ~2 s to import) is imported after the flags and the model file
+    # are checked, so that a refusal comes at once.
     if args.resume is None:
         from arm_mj.env.models import load_arm
         from arm_mj.run.rundir import check_fresh
@@ -102,6 +103,7 @@ def main(argv=None) -> int:
         print(agent_cfg.describe())
     else:
         from arm_mj.run.loop import RunMismatchError
+        from arm_mj.run.training import resume_config
 
         run_changes["out"] = str(Path(args.resume) if Path(args.resume).is_dir() else Path(args.resume).parent)
         train_cfg, agent_cfg = resume_config(args.resume, run_changes)
@@ -110,6 +112,8 @@ def main(argv=None) -> int:
             raise RunMismatchError(f"--resume cannot change the agent ({', '.join(changed)}): "
                                    f"start a new run with a fresh --out instead")
         print(f"resuming {train_cfg.out} to {train_cfg.resolved().total_steps:,} steps")
+    from arm_mj.run.training import train
+
     summary = train(train_cfg, agent_cfg, resume=args.resume is not None, progress=not args.no_progress)
     final = summary["final_eval"]
     print(json.dumps({k: final.get(k) for k in ("step", "success_rate", "median_steps_to_success", "mean_final_distance")}))

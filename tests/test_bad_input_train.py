@@ -79,6 +79,17 @@ def test_train_refuses_bad_numbers_and_names_at_parse_time(tmp_path, flags, name
     assert not out.exists()  # refused before anything was written
 
 
+@pytest.mark.parametrize("argv, status", [(["--help"], 0), (["--tau", "5"], 2), (["--model", "no_such_arm"], 2),
+                                          (["--total-steps", "1.5"], 2)])
+def test_help_and_a_refusal_come_before_torch_is_imported(argv, status, tmp_path):
+    # torch takes seconds to import: --help and a bad flag or model answer without it.
+    code = ("import sys\nfrom arm_mj.train import main\ntry:\n    status = main(sys.argv[1:])\n"
+            "except SystemExit as stop:\n    status = stop.code\nprint(status, 'torch' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code, *argv, "--out", str(tmp_path / "run")],
+                            capture_output=True, text=True, timeout=120)
+    assert result.stdout.splitlines()[-1] == f"{status} False", (result.stdout, result.stderr)
+
+
 def test_repeating_a_command_refuses_to_overwrite_the_run(user_model_run):
     run = user_model_run / "run"
     before = _snapshot(run)

@@ -10,18 +10,19 @@ import sys
 
 
 
+_USER_ERRORS = (("arm_mj.env.models", "ModelError"), ("arm_mj.run.checkpoint", "CheckpointError"),
+                ("arm_mj.run.loop", "RunMismatchError"), ("arm_mj.run.rundir", "RunDirectoryError"),
+                ("arm_mj.env.frames", "RenderError"))
+
+
 def user_errors() -> tuple[type[BaseException], ...]:
     """The errors whose message says what went wrong and what to do: printed as one line.
 
-    Imported when an error is being reported, so that a CLI can choose MUJOCO_GL
-    before anything imports MuJoCo."""
-    from arm_mj.env.frames import RenderError
-    from arm_mj.env.models import ModelError
-    from arm_mj.run.checkpoint import CheckpointError
-    from arm_mj.run.loop import RunMismatchError
-    from arm_mj.run.rundir import RunDirectoryError
-
-    return ModelError, CheckpointError, RunMismatchError, RunDirectoryError, RenderError, ValueError, OSError
+    Read from the modules already imported: an error of a module not yet imported cannot
+    have been raised. So reporting one imports nothing: not MuJoCo, which a CLI may still
+    have to choose MUJOCO_GL for, nor torch, which takes seconds."""
+    found = tuple(getattr(sys.modules[module], name) for module, name in _USER_ERRORS if module in sys.modules)
+    return (*found, ValueError, OSError)
 
 
 def one_line(message: str) -> str:
