@@ -108,6 +108,36 @@ def test_resume_with_a_larger_budget_extends_the_run(smoke_run, tmp_path):
     assert [int(r["step"]) for r in _rows(run / "episodes.csv")] == [200, 400]  # 200-step episodes, none lost
 
 
+def test_the_summary_and_checkpoint_say_which_precision_the_updates_ran_in(smoke_run):
+    from agents.ddpg import bf16_is_fast
+
+    out, _ = smoke_run
+    here = bf16_is_fast(torch.device("cpu"))
+    assert json.loads((out / "summary.json").read_text())["bf16"] is here
+    assert torch.load(out / "checkpoint.pt", weights_only=True)["bf16"] is here
+
+
+def test_a_resume_in_another_precision_says_its_curve_leaves_the_uninterrupted_one(smoke_run, tmp_path):
+    import shutil
+
+    run = tmp_path / "elsewhere"
+    shutil.copytree(smoke_run[0], run)
+    # As if trained on a machine that chose the other precision (bf16 on AMX, fp32 without).
+    state = torch.load(run / "checkpoint.pt", weights_only=True)
+    here = state["bf16"]
+    state["bf16"] = not here
+    checkpoint.save(state, run / "checkpoint.pt")
+    result = _train(["--resume", str(run), "--total-steps", "300", "--no-progress"], timeout=300)
+    assert result.returncode == 0, result.stderr
+    trained, now = ("fp32", "bf16") if here else ("bf16", "fp32")
+    assert f"trained its updates in {trained} and resumes them in {now}" in result.stderr
+    assert "from step 200" in result.stderr
+    assert json.loads((run / "summary.json").read_text())["bf16"] is here
+
+    same = _train(["--resume", str(run), "--total-steps", "400", "--no-progress"], timeout=300)
+    assert same.returncode == 0 and "resumes them in" not in same.stderr
+
+
 def test_resume_refuses_to_change_what_defines_the_run(smoke_run):
     out, _ = smoke_run
     before = (out / "checkpoint.pt").read_bytes()

@@ -13,6 +13,7 @@ import contextlib
 import csv
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Callable, Protocol
@@ -76,6 +77,8 @@ class RunResult:
     """time in evaluations, summed over resumes"""
     update_threads: dict[int, int] = dataclasses.field(default_factory=dict)
     """updates run on each torch thread count, this call's (a resume's own); empty when no tuner picked them"""
+    bf16: bool = False
+    """whether this call's updates ran under bf16 autocast (the config's choice, or the device's where it is None)"""
 
 
 class Collector:
@@ -307,6 +310,14 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
         update_credit = state.get("update_credit", 0.0)
         eval_before = state.get("eval_time_s", 0.0)
         recent.extend(tuple(r) for r in state["recent"])
+        trained_bf16 = state.get("bf16")
+        if trained_bf16 is not None and trained_bf16 != agent.bf16:
+            # bf16 follows the device when the config leaves it open, and a resume may
+            # change the device: say so, since the curve then leaves the uninterrupted one.
+            print(f"note: {out} trained its updates in {_precision(trained_bf16)} and resumes them in "
+                  f"{_precision(agent.bf16)} on this {agent.device.type} (bf16 runs where it has bf16 matrix "
+                  f"units), so from step {step:,} its curve differs from an uninterrupted run's; pass "
+                  f"--{'' if trained_bf16 else 'no-'}bf16 in a fresh run to fix the precision", file=sys.stderr)
     episodes_csv = CsvLog(out / "episodes.csv", EPISODE_FIELDS, step if state else None)
     eval_csv = CsvLog(out / "eval.csv", ("step", *evaluator.fields, "wall_time_s"), step if state else None)
     writer = SummaryWriter(str(out / "tb"), purge_step=step if state else None)
@@ -347,6 +358,7 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
                 "recent": [list(r) for r in recent],
                 "obs_dim": obs_dim,
                 "act_dim": act_space.shape[0],
+                "bf16": agent.bf16,
             },
             out / "checkpoint.pt",
         )
@@ -428,4 +440,8 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     env.close()
     evaluator.close()
     return RunResult(step, episode, eval_csv.rows, wall(), learning_time, eval_time,
-                     dict(thread_tuner.updates_on) if thread_tuner is not None else {})
+                     dict(thread_tuner.updates_on) if thread_tuner is not None else {}, agent.bf16)
+
+
+def _precision(bf16: bool) -> str:
+    return "bf16" if bf16 else "fp32"

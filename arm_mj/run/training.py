@@ -115,6 +115,7 @@ def summarize_run(cfg: TrainConfig, agent_cfg: DDPGConfig, result: RunResult) ->
         "best_success_rate": max((rate for _, rate in rates), default=None),
         "steps_to_80pct_success": first_80,
         "update_threads": {str(k): v for k, v in result.update_threads.items()},
+        "bf16": result.bf16,
         "checkpoint": str(Path(cfg.out) / "checkpoint.pt"),
         "config": {"train": dataclasses.asdict(cfg), "agent": agent_cfg.to_dict()},
     }
