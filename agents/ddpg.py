@@ -29,6 +29,12 @@ def bf16_is_fast(device: torch.device) -> bool:
     return "amx_bf16" in flags or "avx512_bf16" in flags
 
 
+def uses_bf16(config: DDPGConfig, device: torch.device) -> bool:
+    """Whether a learner with `config` on `device` runs its matrix products in bf16: the
+    config's choice, or where it leaves it open (None), whether the device has bf16 units."""
+    return bf16_is_fast(device) if config.bf16 is None else config.bf16
+
+
 def resolve_device(device=None) -> torch.device:
     """The device a learner given `device` runs on: None is cuda where torch sees one, else cpu."""
     if device is None:
@@ -75,7 +81,7 @@ class DDPG:
         self.critic_optim = torch.optim.Adam(self._critic_parameters(), lr=cfg.critic_lr,
                                              weight_decay=cfg.weight_decay)
 
-        self.bf16 = bf16_is_fast(self.device) if cfg.bf16 is None else cfg.bf16
+        self.bf16 = uses_bf16(cfg, self.device)
         noise_seed, rng_seed = np.random.SeedSequence(seed).spawn(2)
         self.noise = make_noise(cfg, self.act_dim, noise_seed)
         self.rng = np.random.default_rng(rng_seed)

@@ -133,7 +133,7 @@ def updates(args) -> None:
     import torch
 
     from agents import DDPGConfig, ReplayBuffer
-    from agents.ddpg import bf16_is_fast
+    from agents.ddpg import uses_bf16
     from arm_mj.run.config import default_agent_config
     from benchmarks.dmc_bridge import BRIDGE_AGENT
 
@@ -147,7 +147,7 @@ def updates(args) -> None:
     rows = {
         "0.1.0: eager fp32, batch 256": DDPGConfig(batch_size=256, bf16=False),
         "fp32, batch 1024": DDPGConfig(batch_size=1024, bf16=False),
-        f"defaults: batch {default.batch_size}, bf16 {bf16_is_fast(torch.device('cpu')) if default.bf16 is None else default.bf16}": default,
+        f"defaults: batch {default.batch_size}, bf16 {uses_bf16(default, torch.device('cpu'))}": default,
         "bf16, batch 4096": DDPGConfig(batch_size=4096, bf16=True),
         # What the plain command trains with: the actor-rate decay and the saturation penalty on top.
         "the plain command's agent (2-link torque)": default_agent_config("torque"),

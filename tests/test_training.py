@@ -108,12 +108,15 @@ def test_resume_with_a_larger_budget_extends_the_run(smoke_run, tmp_path):
     assert [int(r["step"]) for r in _rows(run / "episodes.csv")] == [200, 400]  # 200-step episodes, none lost
 
 
-def test_the_summary_and_checkpoint_say_which_precision_the_updates_ran_in(smoke_run):
+def test_the_cli_summary_and_checkpoint_say_which_precision_the_updates_ran_in(smoke_run):
     from agents.ddpg import bf16_is_fast
 
-    out, _ = smoke_run
+    out, result = smoke_run
     here = bf16_is_fast(torch.device("cpu"))
     assert json.loads((out / "summary.json").read_text())["bf16"] is here
+    line = next(line for line in result.stdout.splitlines() if line.startswith("updates in"))
+    assert line.startswith(f"updates in {'bf16' if here else 'fp32'} on cpu")
+    assert ("no bf16 matrix units" in line) is not here  # why a CPU without them trains slower
     assert torch.load(out / "checkpoint.pt", weights_only=True)["bf16"] is here
 
 
