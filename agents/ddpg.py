@@ -35,6 +35,11 @@ def uses_bf16(config: DDPGConfig, device: torch.device) -> bool:
     return bf16_is_fast(device) if config.bf16 is None else config.bf16
 
 
+def precision_name(bf16: bool) -> str:
+    """What a learner's matrix products run in, as logs and notes name it."""
+    return "bf16" if bf16 else "fp32"
+
+
 def resolve_device(device=None) -> torch.device:
     """The device a learner given `device` runs on: None is cuda where torch sees one, else cpu."""
     if device is None:

@@ -112,13 +112,13 @@ def main(argv=None) -> int:
             raise RunMismatchError(f"--resume cannot change the agent ({', '.join(changed)}): "
                                    f"start a new run with a fresh --out instead")
         print(f"resuming {train_cfg.out} to {train_cfg.resolved().total_steps:,} steps")
-    from agents.ddpg import resolve_device, uses_bf16
+    from agents.ddpg import precision_name, resolve_device, uses_bf16
     from arm_mj.run.training import train
 
     device = resolve_device(train_cfg.device)
     bf16 = uses_bf16(agent_cfg, device)
     # A CPU without bf16 units trains 3-4x slower; say why, since the flags did not ask for it.
-    print(f"updates in {'bf16' if bf16 else 'fp32'} on {device.type}"
+    print(f"updates in {precision_name(bf16)} on {device.type}"
           + ("" if bf16 or agent_cfg.bf16 is not None else
              " (it has no bf16 matrix units: AMX, AVX512-BF16 or a CUDA GPU; README, \"Training and evaluation\")"))
     summary = train(train_cfg, agent_cfg, resume=args.resume is not None, progress=not args.no_progress)

@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents import DDPG, DDPGConfig, ReplayBuffer
+from agents.ddpg import precision_name
 from agents.rng import get_rng_state, set_rng_state
 from agents.threads import ThreadTuner
 from arm_mj.run import checkpoint
@@ -314,10 +315,11 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
         if trained_bf16 is not None and trained_bf16 != agent.bf16:
             # bf16 follows the device when the config leaves it open, and a resume may
             # change the device: say so, since the curve then leaves the uninterrupted one.
-            print(f"note: {out} trained its updates in {_precision(trained_bf16)} and resumes them in "
-                  f"{_precision(agent.bf16)} on this {agent.device.type} (bf16 runs where it has bf16 matrix "
-                  f"units), so from step {step:,} its curve differs from an uninterrupted run's; pass "
-                  f"--{'' if trained_bf16 else 'no-'}bf16 in a fresh run to fix the precision", file=sys.stderr)
+            print(f"note: {out} trained its updates in {precision_name(trained_bf16)} and resumes them in "
+                  f"{precision_name(agent.bf16)} on this {agent.device.type} (bf16 runs where it has bf16 matrix "
+                  f"units), so from step {step:,} its curve differs from an uninterrupted run's; a fresh run "
+                  f"with the agent's bf16 set (the train CLI's --bf16 / --no-bf16) keeps one precision",
+                  file=sys.stderr)
     episodes_csv = CsvLog(out / "episodes.csv", EPISODE_FIELDS, step if state else None)
     eval_csv = CsvLog(out / "eval.csv", ("step", *evaluator.fields, "wall_time_s"), step if state else None)
     writer = SummaryWriter(str(out / "tb"), purge_step=step if state else None)
@@ -441,7 +443,3 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     evaluator.close()
     return RunResult(step, episode, eval_csv.rows, wall(), learning_time, eval_time,
                      dict(thread_tuner.updates_on) if thread_tuner is not None else {}, agent.bf16)
-
-
-def _precision(bf16: bool) -> str:
-    return "bf16" if bf16 else "fp32"
