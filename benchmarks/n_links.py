@@ -1,7 +1,8 @@
 """How does learning scale with the number of joints? The same DDPG on planar arms
 of 2 to 8 links (the tutorial's "squid arm"), kinematic and torque (position
 with --modes), at the plain command's budget for each n, beside an analytic
-reference: damped least-squares inverse kinematics through the same env.
+references through the same env: damped least-squares inverse kinematics, and a
+pose planned inside the joint limits and reached straight through joint space.
 
     python -m benchmarks.n_links [--links 2 3 4 5 6 7 8] [--modes kinematic torque] [--seeds 3] [--jobs 2]
     python -m benchmarks.n_links --quick            # a smoke check, minutes
@@ -24,6 +25,7 @@ import numpy as np
 
 from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
                               write_table)
+from benchmarks.joint_space_plan import planned_policy
 
 WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight"}
 QUICK_STEPS, QUICK_EPISODES = 2_000, 5
@@ -71,6 +73,12 @@ def dls_policy(env, damping: float = 0.02, posture_gain: float = 0.1):
     return act
 
 
+REFERENCES = {"DLS IK": dls_policy, "planned pose": planned_policy}
+"""the analytic references, each through the same env: the finger straight at the goal (which
+joint stops can trap, as they trap a learned policy), and a planned pose reached straight
+through joint space (which they cannot: what is reachable at all, benchmarks/joint_space_plan.py)"""
+
+
 def reference_rows(links, modes, episodes: int) -> list[dict]:
     from arm_mj.env.gym_env import make_env
     from arm_mj.run.heldout import evaluate
@@ -79,22 +87,26 @@ def reference_rows(links, modes, episodes: int) -> list[dict]:
     for n in links:
         for mode in modes:
             env = make_env(model(n), mode)
-            summary, _ = evaluate(env, dls_policy(env), episodes)
+            for reference, policy in REFERENCES.items():
+                summary, _ = evaluate(env, policy(env), episodes)
+                rows.append({"row": f"{n} links {mode}", "links": n, "mode": mode, "reference": reference,
+                             "episodes": episodes,
+                             **{k: summary[k] for k in ("success_rate", "median_steps_to_success", "mean_final_distance",
+                                                        "failures_never_reached", "failures_reached_not_held",
+                                                        "failures_ended_at_joint_limit")}})
             env.close()
-            rows.append({"row": f"{n} links {mode}", "links": n, "mode": mode, "episodes": episodes,
-                         **{k: summary[k] for k in ("success_rate", "median_steps_to_success", "mean_final_distance",
-                                                    "failures_never_reached", "failures_reached_not_held",
-                                                    "failures_ended_at_joint_limit")}})
     return rows
 
 
 def reference_markdown(rows: list[dict]) -> str:
-    lines = ["| arm | held-out goals | DLS IK success | median steps to success | final distance (cm) |",
-             "|---|---:|---:|---:|---:|"]
+    lines = ["| arm | reference | held-out goals | success | median steps to success | final distance (cm) "
+             "| never reached / not held / on a stop |",
+             "|---|---|---:|---:|---:|---:|---|"]
     for r in rows:
         steps = "–" if r["median_steps_to_success"] is None else f"{r['median_steps_to_success']:.0f}"
-        lines.append(f"| {r['row']} | {r['episodes']} | {100 * r['success_rate']:.0f}% | {steps} | "
-                     f"{100 * r['mean_final_distance']:.1f} |")
+        lines.append(f"| {r['row']} | {r['reference']} | {r['episodes']} | {100 * r['success_rate']:.0f}% | {steps} | "
+                     f"{100 * r['mean_final_distance']:.1f} | {r['failures_never_reached']} / "
+                     f"{r['failures_reached_not_held']} / {r['failures_ended_at_joint_limit']} |")
     return "\n".join(lines)
 
 
@@ -152,6 +164,9 @@ def plot(table: list[dict], reference: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    def reference_rows_of(name, mode):
+        return [r for r in reference if r["mode"] == mode and r["reference"] == name]
+
     fig, (success_ax, steps_ax) = plt.subplots(1, 2, figsize=(10, 3.6))
     modes = sorted({r["row"].split(" links ")[1] for r in table})
     for mode in modes:
@@ -164,13 +179,15 @@ def plot(table: list[dict], reference: list[dict], path: Path) -> None:
         steps = [(k, r["median_steps_to_success"]) for k, r in zip(n, rows) if r["median_steps_to_success"] is not None]
         if steps:
             steps_ax.plot(*zip(*steps), marker="o", color=line[0].get_color(), label=f"DDPG {mode}")
-        ref = sorted((r for r in reference if r["mode"] == mode), key=lambda r: r["links"])
-        if ref:
-            success_ax.plot([r["links"] for r in ref], [100 * r["success_rate"] for r in ref], ls="--",
-                            color=line[0].get_color(), label=f"DLS IK {mode}")
+        for name, style in (("DLS IK", "--"), ("planned pose", ":")):
+            ref = sorted(reference_rows_of(name, mode), key=lambda r: r["links"])
+            if not ref:
+                continue
+            success_ax.plot([r["links"] for r in ref], [100 * r["success_rate"] for r in ref], ls=style,
+                            color=line[0].get_color(), label=f"{name} {mode}")
             ref_steps = [(r["links"], r["median_steps_to_success"]) for r in ref if r["median_steps_to_success"] is not None]
             if ref_steps:
-                steps_ax.plot(*zip(*ref_steps), ls="--", color=line[0].get_color(), label=f"DLS IK {mode}")
+                steps_ax.plot(*zip(*ref_steps), ls=style, color=line[0].get_color(), label=f"{name} {mode}")
     success_ax.set(xlabel="links", ylabel="held-out success (%)", ylim=(0, 102),
                    title="success: IQM over seeds, 95% stratified bootstrap")
     steps_ax.set(xlabel="links", ylabel="median steps to success", title="steps to success (hold included)")
@@ -190,7 +207,7 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_STEPS:,}-step cells, {QUICK_EPISODES} held-out goals, one seed: a smoke check")
     parser.add_argument("--reference-episodes", type=int, default=None,
-                        help="held-out goals for the DLS IK row (default 100; 10 with --quick)")
+                        help="held-out goals for the reference rows (default 100; 10 with --quick)")
     add_sweep_arguments(parser, "runs/n_links[_quick]")
     args = parser.parse_args(argv)
     if args.seeds < 1:

@@ -9,7 +9,10 @@ pre-tanh output u there (tanh passes 1 - tanh(u)^2 of the critic's gradient: 0.0
 |u| = 2, 2e-4 at 5), and dQ/da along the joint, signed so that positive means "press
 harder". A critic that says "let go" behind a saturated u is a frozen actor; a critic
 that says "press harder" is a critic wrong about being stuck (the true value of staying
-is about reward / (1 - gamma)).
+is about reward / (1 - gamma)). Each stuck goal is then run again from the same start
+by the planned-pose reference (benchmarks/joint_space_plan.py), and both episodes'
+returns discounted at the learner's own gamma are compared: where the plan's is higher,
+the trap is not what the learner's objective asks for, but a learner's failure.
 """
 
 from __future__ import annotations
@@ -39,27 +42,47 @@ class StuckJoint:
     """the critic's value of the greedy action there"""
     stay_value: float
     """reward / (1 - gamma): what staying there for ever is worth"""
+    policy_return: float
+    """the policy's episode return from the start, discounted at the learner's gamma"""
+    plan_return: float
+    """the planned-pose reference's return from the same start, discounted the same"""
+    plan_success: bool
+    """the planned-pose reference met the hold rule on this goal"""
+
+
+class _Discounted:
+    """An episode's on_step hook: its return discounted at gamma, and its last observation and reward."""
+
+    def __init__(self, gamma: float):
+        self.gamma, self.value, self.discount, self.obs, self.reward = gamma, 0.0, 1.0, None, 0.0
+
+    def __call__(self, _env, obs, info):
+        # The reward is exactly the sum of its reward_* terms (arm_mj.env.gym_env); the reset's info has none.
+        if self.obs is not None:
+            self.reward = float(sum(v for k, v in info.items() if k.startswith("reward_")))
+            self.value += self.discount * self.reward
+            self.discount *= self.gamma
+        self.obs = obs
 
 
 def stuck_joints(agent, env, episodes: int) -> list[StuckJoint]:
     """The stuck joints of `agent`'s greedy policy over the first `episodes` held-out goals of `env`."""
     from arm_mj.env.rollout import run_episode
+    from benchmarks.joint_space_plan import planned_policy
 
-    physics = env.unwrapped.physics
+    physics, gamma = env.unwrapped.physics, agent.config.gamma
+    plan = planned_policy(env)
     found = []
-    last = {}
-
-    def keep_last(_env, obs, info):
-        last["obs"], last["info"] = obs, info
 
     for goal in range(episodes):
-        result = run_episode(env, lambda o: agent.act(o, explore=False), seed=EVAL_SEED + goal, on_step=keep_last)
+        policy_run = _Discounted(gamma)
+        result = run_episode(env, lambda o: agent.act(o, explore=False), seed=EVAL_SEED + goal, on_step=policy_run)
         sides = physics.joint_limit_sides()
         if result.success or not sides.any():
             continue
-        # The reward is exactly the sum of its reward_* terms (arm_mj.env.gym_env).
-        reward = sum(v for k, v in last["info"].items() if k.startswith("reward_"))
-        obs_t = agent._norm(torch.as_tensor(last["obs"][None], dtype=torch.float32, device=agent.device))
+        plan_run = _Discounted(gamma)
+        planned = run_episode(env, plan, seed=EVAL_SEED + goal, on_step=plan_run)
+        obs_t = agent._norm(torch.as_tensor(policy_run.obs[None], dtype=torch.float32, device=agent.device))
         with torch.no_grad():
             pre_tanh = agent.actor.net(obs_t)[0].cpu().numpy()
             greedy = agent.actor(obs_t)
@@ -70,7 +93,8 @@ def stuck_joints(agent, env, episodes: int) -> list[StuckJoint]:
             side = float(sides[j])
             found.append(StuckJoint(goal, int(j), float(pre_tanh[j]), bool(action[0, j].item() * side > 0),
                                     float(grad[0, j].item() * side), float(q.item()),
-                                    float(reward) / (1.0 - agent.config.gamma)))
+                                    policy_run.reward / (1.0 - gamma), policy_run.value, plan_run.value,
+                                    bool(planned.success)))
     return found
 
 
@@ -87,11 +111,13 @@ def main(argv=None) -> int:
         found = stuck_joints(policy.agent, env, args.episodes)
     finally:
         env.close()
-    print("| goal | joint | presses into the stop | pre-tanh u | dQ/da towards the stop | Q | staying is worth |")
-    print("|---:|---:|---|---:|---:|---:|---:|")
+    print("| goal | joint | presses into the stop | pre-tanh u | dQ/da towards the stop | Q | staying is worth "
+          "| discounted return: policy / planned pose | planned pose holds it |")
+    print("|---:|---:|---|---:|---:|---:|---:|---|---|")
     for s in found:
         print(f"| {s.goal} | {s.joint} | {'yes' if s.presses else 'no'} | {s.pre_tanh:+.2f} | {s.dq_press:+.3f} "
-              f"| {s.q:.2f} | {s.stay_value:.2f} |")
+              f"| {s.q:.2f} | {s.stay_value:.2f} | {s.policy_return:+.2f} / {s.plan_return:+.2f} "
+              f"| {'yes' if s.plan_success else 'no'} |")
     if found:
         goals = len({s.goal for s in found})
         print(f"\n{len(found)} stuck joints on {goals} of {args.episodes} goals: "
@@ -100,6 +126,10 @@ def main(argv=None) -> int:
               f"{statistics.median(abs(s.pre_tanh) for s in found):.2f}); the critic says press harder at "
               f"{sum(s.dq_press > 0 for s in found)} and let go at {sum(s.dq_press < 0 for s in found)}; "
               f"Q above the value of staying at {sum(s.q > s.stay_value for s in found)}")
+        by_goal = {s.goal: s for s in found}.values()
+        print(f"the planned pose holds {sum(s.plan_success for s in by_goal)} of those {goals} goals from the same "
+              f"starts, and its return discounted at the learner's gamma is higher than the policy's on "
+              f"{sum(s.plan_return > s.policy_return for s in by_goal)}")
     else:
         print(f"no goal of {args.episodes} was missed with a joint on its stop")
     return 0

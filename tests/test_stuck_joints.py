@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from agents import DDPG, DDPGConfig
+from arm_mj.run.heldout import EVAL_SEED
 
 
 @pytest.mark.parametrize("mode", ["kinematic", "torque"])
@@ -25,6 +26,11 @@ def test_an_actor_saturated_on_the_elbow_is_reported_pressing_it_into_its_stop(m
             final.weight.zero_()
             final.bias.copy_(torch.tensor([0.0, -6.0]))
         found = stuck_joints(agent, env, episodes=4)
+        obs, _ = env.reset(seed=EVAL_SEED)  # goal 0 by hand: sum of gamma^t r_t
+        expected, discount, done = 0.0, 1.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(agent.act(obs, explore=False))
+            expected, discount, done = expected + discount * reward, discount * 0.9, terminated or truncated
     finally:
         env.close()
     assert [s.goal for s in found] == [0, 1, 2, 3] and all(s.joint == 1 for s in found)
@@ -33,6 +39,11 @@ def test_an_actor_saturated_on_the_elbow_is_reported_pressing_it_into_its_stop(m
     # Staying put costs the distance every step, for ever: reward / (1 - gamma) with gamma 0.9.
     assert all(s.stay_value < 0 for s in found)
     assert all(np.isfinite(s.dq_press) and np.isfinite(s.q) for s in found)
+    # From the same starts the planned pose holds each goal and is worth more at the learner's gamma;
+    # pressed on the stop for the whole episode, the policy's return is under the value of staying there.
+    assert all(s.plan_success and s.plan_return > s.policy_return for s in found)
+    assert all(s.policy_return < 0 for s in found)
+    assert found[0].policy_return == pytest.approx(expected, rel=1e-12)
 
 
 def test_the_cli_reads_a_checkpoint_and_prints_a_row_per_stuck_joint(tmp_path, capsys):

@@ -1,0 +1,95 @@
+"""A reference that no joint stop can trap: plan the goal pose, then move straight to it in joint space.
+
+The damped least-squares reference (`benchmarks.n_links.dls_policy`) moves the finger
+straight at the goal and, like a learned policy, can end with a joint pressed into its
+stop while the goal needs the other way round. But the joint limits are a box, so any
+two poses inside it join by a straight line in joint space, and every goal in the
+reachable annulus has a pose inside the box. This reference solves for such a pose from
+many starts (the current pose first), keeps the one the arm reaches soonest at its top
+joint speed, and drives all joints at once straight to it. Its success rate is what is
+reachable at all from the held-out starts within the time limit and the hold rule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from arm_mj.env.kinematic import forward_kinematics
+
+STARTS = 64
+"""IK starts per goal: the current pose and random poses inside the limits"""
+ITERATIONS = 200
+TOLERANCE = 1e-4
+"""m: a solution's finger distance from the goal point (the goal square's half side is 2 cm)"""
+STOP_MARGIN = 0.02
+"""rad kept between a planned pose and each stop"""
+
+
+def _wrap(angle):
+    return np.mod(angle + np.pi, 2 * np.pi) - np.pi
+
+
+def solve_poses(goal, lengths, low, high, starts) -> tuple[np.ndarray, np.ndarray]:
+    """Damped least-squares IK from every row of `starts` at once, each step clipped into
+    [low, high]: (poses, converged) of shapes (K, n) and (K,)."""
+    q = np.array(starts, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    for _ in range(ITERATIONS):
+        points = forward_kinematics(q, lengths)  # (K, n, 2)
+        finger = points[:, -1]
+        axes = np.concatenate([np.zeros_like(points[:, :1]), points[:, :-1]], axis=1)
+        arm = finger[:, None, :] - axes  # (K, n, 2): each joint's axis to the finger
+        jacobian = np.stack([-arm[..., 1], arm[..., 0]], axis=1)  # (K, 2, n): z x r
+        error = goal - finger
+        damped = jacobian @ jacobian.transpose(0, 2, 1) + 1e-4 * np.eye(2)
+        q = np.clip(q + (jacobian.transpose(0, 2, 1) @ np.linalg.solve(damped, error[..., None]))[..., 0], low, high)
+    q[:, np.isinf(high)] = _wrap(q[:, np.isinf(high)])
+    residual = np.linalg.norm(forward_kinematics(q, lengths)[:, -1] - goal, axis=-1)
+    return q, residual < TOLERANCE
+
+
+def joint_moves(poses, current, unlimited) -> np.ndarray:
+    """(K, n) joint motions from `current` to each pose; an unlimited joint turns the short way."""
+    moves = poses - current
+    moves[:, unlimited] = _wrap(moves[:, unlimited])
+    return moves
+
+
+def plan(goal, current, lengths, ranges, generator) -> np.ndarray | None:
+    """The pose for `goal` the arm reaches soonest from `current` moving all joints together at
+    one top speed (the largest joint motion), or None where no start converged."""
+    unlimited = np.isinf(ranges[:, 1])
+    low = np.where(unlimited, -np.inf, ranges[:, 0] + STOP_MARGIN)
+    high = np.where(unlimited, np.inf, ranges[:, 1] - STOP_MARGIN)
+    sample_low, sample_high = np.where(unlimited, -np.pi, low), np.where(unlimited, np.pi, high)
+    starts = np.vstack([np.clip(current, low, high), generator.uniform(sample_low, sample_high, (STARTS - 1, len(current)))])
+    poses, converged = solve_poses(goal, lengths, low, high, starts)
+    if not converged.any():
+        return None
+    poses = poses[converged]
+    return poses[np.argmin(np.abs(joint_moves(poses, current, unlimited)).max(axis=1))]
+
+
+def planned_policy(env, seed: int = 0):
+    """Act as a rate command straight at the planned pose, scaled so the fastest joint moves at
+    top speed (the torque arm gets the command whose steady speed is that rate, as
+    `dls_policy` does). A new goal (a new episode) is planned afresh from the pose it finds."""
+    physics = env.unwrapped.physics
+    arm = physics.arm
+    lengths, ranges = arm.link_lengths, arm.joint_ranges
+    unlimited = np.isinf(ranges[:, 1])
+    dt, top_speed = physics.control_dt, (1.5 if physics.mode == "torque" else 1.0)
+    generator = np.random.default_rng(seed)
+    planned = {"goal": None, "pose": None}
+
+    def act(_observation):
+        goal, angles = physics.target(), physics.joint_angles()
+        if planned["goal"] is None or not np.array_equal(goal, planned["goal"]):
+            planned["goal"], planned["pose"] = goal.copy(), plan(goal, angles, lengths, ranges, generator)
+        if planned["pose"] is None:
+            return np.zeros(len(angles), dtype=np.float32)
+        rates = joint_moves(planned["pose"][None], angles, unlimited)[0] / dt
+        rates /= max(1.0, np.abs(rates).max() / top_speed)
+        return (rates / top_speed).astype(np.float32)
+
+    return act

@@ -1,0 +1,66 @@
+"""The planned-pose reference of benchmarks/n_links.py: its poses reach the goal inside the
+joint limits, it picks the pose soonest reached, and through the env it holds goals that
+trap the finger-straight-at-the-goal reference on a joint stop."""
+
+import numpy as np
+import pytest
+
+from arm_mj.env.gym_env import make_env
+from arm_mj.env.kinematic import forward_kinematics
+from arm_mj.env.models import load_arm
+from arm_mj.run.heldout import evaluate
+from benchmarks.joint_space_plan import STOP_MARGIN, TOLERANCE, joint_moves, plan, solve_poses
+from benchmarks.n_links import dls_policy, reference_markdown, reference_rows
+from benchmarks.joint_space_plan import planned_policy
+
+
+def test_solved_poses_put_the_finger_on_the_goal_inside_the_stops():
+    arm = load_arm("five_link", "kinematic")
+    ranges = arm.joint_ranges
+    low, high = ranges[:, 0] + STOP_MARGIN, ranges[:, 1] - STOP_MARGIN
+    rng = np.random.default_rng(0)
+    goal = np.array([0.12, -0.21])
+    starts = rng.uniform(np.where(np.isinf(low), -np.pi, low), np.where(np.isinf(high), np.pi, high), (32, 5))
+    poses, converged = solve_poses(goal, arm.link_lengths, low, high, starts)
+    assert converged.sum() >= 16
+    fingers = forward_kinematics(poses[converged], arm.link_lengths)[:, -1]
+    assert np.linalg.norm(fingers - goal, axis=-1).max() < TOLERANCE
+    inner = poses[converged][:, 1:]
+    assert (inner >= ranges[1:, 0] + STOP_MARGIN - 1e-12).all() and (inner <= ranges[1:, 1] - STOP_MARGIN + 1e-12).all()
+    assert np.abs(poses[:, 0]).max() <= np.pi  # the free shoulder is wrapped
+
+
+def test_the_plan_keeps_the_pose_the_arm_is_in_when_it_already_reaches_the_goal():
+    arm = load_arm("two_link", "kinematic")
+    elbow_up = np.array([0.3, 1.2])
+    goal = forward_kinematics(elbow_up, arm.link_lengths)[-1]
+    # Two poses reach it, elbow up and elbow down; from elbow up the plan must not swing over.
+    pose = plan(goal, elbow_up, arm.link_lengths, arm.joint_ranges, np.random.default_rng(0))
+    np.testing.assert_allclose(pose, elbow_up, atol=1e-3)
+    elbow_down = np.array([0.3 + 1.2, -1.2])
+    np.testing.assert_allclose(forward_kinematics(elbow_down, arm.link_lengths)[-1], goal, atol=1e-12)
+    pose = plan(goal, elbow_down, arm.link_lengths, arm.joint_ranges, np.random.default_rng(0))
+    np.testing.assert_allclose(pose, elbow_down, atol=1e-3)
+
+
+def test_the_shoulder_turns_the_short_way_round():
+    moves = joint_moves(np.array([[3.0, 0.5]]), np.array([-3.0, 0.2]), np.array([True, False]))
+    np.testing.assert_allclose(moves, [[6.0 - 2 * np.pi, 0.3]])
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "torque"])
+def test_the_plan_holds_every_goal_where_the_finger_straight_at_it_ends_on_a_stop(mode):
+    env = make_env("four_link", mode)
+    dls, _ = evaluate(env, dls_policy(env), 30)
+    planned, _ = evaluate(env, planned_policy(env), 30)
+    env.close()
+    # On these 30 held-out goals DLS IK ends with a joint on its stop twice (seen: 2 of 30 in both modes).
+    assert dls["failures_ended_at_joint_limit"] >= 1
+    assert planned["success_rate"] == 1.0 and planned["failures_ended_at_joint_limit"] == 0
+
+
+def test_the_reference_table_has_both_references_per_arm():
+    rows = reference_rows([2], ["kinematic"], 3)
+    assert [r["reference"] for r in rows] == ["DLS IK", "planned pose"]
+    text = reference_markdown(rows)
+    assert "| 2 links kinematic | planned pose | 3 | 100% |" in text
