@@ -7,6 +7,7 @@ pose planned inside the joint limits and reached straight through joint space.
     python -m benchmarks.n_links [--links 2 3 4 5 6 7 8] [--modes kinematic torque] [--seeds 3] [--jobs 2]
     python -m benchmarks.n_links --quick            # a smoke check, minutes
     python -m benchmarks.n_links --table-only       # tabulate what has finished
+    python -m benchmarks.n_links --reference-only   # the reference rows alone, no training
 
 Re-running the same command resumes: finished cells are read back, a killed cell
 continues from its checkpoint. Writes table.md, table.csv, reference.csv,
@@ -208,6 +209,8 @@ def main(argv=None) -> int:
                         help=f"{QUICK_STEPS:,}-step cells, {QUICK_EPISODES} held-out goals, one seed: a smoke check")
     parser.add_argument("--reference-episodes", type=int, default=None,
                         help="held-out goals for the reference rows (default 100; 10 with --quick)")
+    parser.add_argument("--reference-only", action="store_true",
+                        help="write and print the reference rows (reference.csv) and stop: no cell is trained or read")
     add_sweep_arguments(parser, "runs/n_links[_quick]")
     args = parser.parse_args(argv)
     if args.seeds < 1:
@@ -223,6 +226,9 @@ def main(argv=None) -> int:
         writer.writeheader()
         writer.writerows(reference)
     print(reference_markdown(reference) + "\n", flush=True)
+    if args.reference_only:
+        print(f"wrote {out / 'reference.csv'}")
+        return 0
 
     cells = cells_for(args.links, args.modes, seeds, args.quick)
     collected = finished_cells(cells, args, parser)

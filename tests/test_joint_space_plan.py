@@ -2,6 +2,8 @@
 joint limits, it picks the pose soonest reached, and through the env it holds goals that
 trap the finger-straight-at-the-goal reference on a joint stop."""
 
+import csv
+
 import numpy as np
 import pytest
 
@@ -9,9 +11,8 @@ from arm_mj.env.gym_env import make_env
 from arm_mj.env.kinematic import forward_kinematics
 from arm_mj.env.models import load_arm
 from arm_mj.run.heldout import evaluate
-from benchmarks.joint_space_plan import STOP_MARGIN, TOLERANCE, joint_moves, plan, solve_poses
+from benchmarks.joint_space_plan import STOP_MARGIN, TOLERANCE, joint_moves, plan, planned_policy, solve_poses
 from benchmarks.n_links import dls_policy, reference_markdown, reference_rows
-from benchmarks.joint_space_plan import planned_policy
 
 
 def test_solved_poses_put_the_finger_on_the_goal_inside_the_stops():
@@ -64,3 +65,17 @@ def test_the_reference_table_has_both_references_per_arm():
     assert [r["reference"] for r in rows] == ["DLS IK", "planned pose"]
     text = reference_markdown(rows)
     assert "| 2 links kinematic | planned pose | 3 | 100% |" in text
+
+
+def test_reference_only_writes_both_rows_and_trains_nothing(tmp_path, capsys):
+    from benchmarks import n_links
+
+    out = tmp_path / "refs"
+    assert n_links.main(["--links", "2", "--modes", "torque", "--reference-only", "--reference-episodes", "2",
+                         "--out", str(out)]) == 0
+    with (out / "reference.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["row"], r["reference"], r["episodes"]) for r in rows] == [
+        ("2 links torque", "DLS IK", "2"), ("2 links torque", "planned pose", "2")]
+    assert sorted(p.name for p in out.iterdir()) == ["reference.csv"]
+    assert "| 2 links torque | planned pose | 2 | 100% |" in capsys.readouterr().out
