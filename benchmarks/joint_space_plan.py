@@ -57,17 +57,23 @@ def joint_moves(poses, current, unlimited) -> np.ndarray:
 
 def plan(goal, current, lengths, ranges, generator) -> np.ndarray | None:
     """The pose for `goal` the arm reaches soonest from `current` moving all joints together at
-    one top speed (the largest joint motion), or None where no start converged."""
+    one top speed (the largest joint motion), or None where no start converged. Poses keep
+    STOP_MARGIN from the stops where they can; a goal at the inner edge of the annulus (the
+    elbow folded onto its stop) is reached on the stop itself."""
     unlimited = np.isinf(ranges[:, 1])
-    low = np.where(unlimited, -np.inf, ranges[:, 0] + STOP_MARGIN)
-    high = np.where(unlimited, np.inf, ranges[:, 1] - STOP_MARGIN)
-    sample_low, sample_high = np.where(unlimited, -np.pi, low), np.where(unlimited, np.pi, high)
-    starts = np.vstack([np.clip(current, low, high), generator.uniform(sample_low, sample_high, (STARTS - 1, len(current)))])
-    poses, converged = solve_poses(goal, lengths, low, high, starts)
-    if not converged.any():
-        return None
-    poses = poses[converged]
-    return poses[np.argmin(np.abs(joint_moves(poses, current, unlimited)).max(axis=1))]
+    starts = None
+    for margin in (STOP_MARGIN, 0.0):
+        low = np.where(unlimited, -np.inf, ranges[:, 0] + margin)
+        high = np.where(unlimited, np.inf, ranges[:, 1] - margin)
+        if starts is None:
+            sample_low, sample_high = np.where(unlimited, -np.pi, low), np.where(unlimited, np.pi, high)
+            starts = np.vstack([np.clip(current, low, high),
+                                generator.uniform(sample_low, sample_high, (STARTS - 1, len(current)))])
+        poses, converged = solve_poses(goal, lengths, low, high, np.clip(starts, low, high))
+        if converged.any():
+            poses = poses[converged]
+            return poses[np.argmin(np.abs(joint_moves(poses, current, unlimited)).max(axis=1))]
+    return None
 
 
 def planned_policy(env, seed: int = 0):

@@ -79,3 +79,13 @@ def test_reference_only_writes_both_rows_and_trains_nothing(tmp_path, capsys):
         ("2 links torque", "DLS IK", "2"), ("2 links torque", "planned pose", "2")]
     assert sorted(p.name for p in out.iterdir()) == ["reference.csv"]
     assert "| 2 links torque | planned pose | 2 | 100% |" in capsys.readouterr().out
+
+
+def test_a_goal_at_the_inner_edge_is_planned_with_the_elbow_on_its_stop():
+    arm = load_arm("two_link", "kinematic")
+    stop = arm.joint_ranges[1, 1]
+    # Inside STOP_MARGIN of the stop: no pose keeps the margin, the stop itself reaches it.
+    goal = forward_kinematics([0.4, stop - STOP_MARGIN / 4], arm.link_lengths)[-1]
+    pose = plan(goal, np.array([0.0, 0.0]), arm.link_lengths, arm.joint_ranges, np.random.default_rng(0))
+    assert pose is not None and abs(pose[1]) > stop - STOP_MARGIN
+    np.testing.assert_allclose(forward_kinematics(pose, arm.link_lengths)[-1], goal, atol=TOLERANCE)
