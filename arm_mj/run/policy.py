@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from agents import DDPG, DDPGConfig
@@ -23,6 +25,52 @@ class GreedyPolicy:
 
     def batch(self, obs: np.ndarray) -> np.ndarray:
         return self.agent.act_batch(obs, explore=False)
+
+
+class CriticSearchPolicy:
+    """The greedy action, unless the agent's critic values one of `candidates` uniform random
+    actions more than it by over `margin`: then that one. An evaluation option, not DDPG's policy.
+
+    Where a policy fails with a joint on its stop, the actor's gradient keeps it pressing, yet the
+    critic often values another action far from it more (benchmarks/RESULTS.md, "0.17.0"). The
+    margin keeps a candidate the critic prefers only by its noise from kicking a held finger off
+    the goal. Each state draws its own candidates from a hash of its observation, so an episode
+    is the same whether it runs alone or in a batch, and run again."""
+
+    def __init__(self, agent: DDPG, candidates: int = 64, margin: float = 0.3):
+        self.agent, self.candidates, self.margin = agent, candidates, margin
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.batch(np.asarray(obs)[None])[0]
+
+    def _candidates(self, obs: np.ndarray) -> np.ndarray:
+        agent = self.agent
+        rows = []
+        for row in np.asarray(obs, dtype=np.float32):
+            seed = int.from_bytes(hashlib.blake2b(row.tobytes(), digest_size=8).digest(), "little")
+            rows.append(np.random.default_rng(seed).uniform(agent.action_low, agent.action_high,
+                                                            (self.candidates, len(agent.action_low))))
+        return np.stack(rows)
+
+    def batch(self, obs: np.ndarray) -> np.ndarray:
+        import torch
+
+        agent = self.agent
+        greedy = agent.act_batch(obs, explore=False)  # (n, m)
+        actions = np.concatenate([greedy[:, None], self._candidates(obs).astype(np.float32)], axis=1)  # (n, 1 + K, m)
+        n, k, m = actions.shape
+        was_training = agent.critic.training
+        agent.critic.eval()  # batch norm, where configured, must not move on these states
+        with torch.no_grad():
+            obs_t = agent._norm(torch.as_tensor(np.asarray(obs, dtype=np.float32), device=agent.device))
+            q = agent.critic(obs_t.repeat_interleave(k, dim=0),
+                             torch.as_tensor(actions.reshape(n * k, m), device=agent.device)).float()
+        agent.critic.train(was_training)
+        q = q.reshape(n, k).cpu().numpy()
+        best = q.argmax(axis=1)
+        take = q[np.arange(n), best] > q[:, 0] + self.margin
+        chosen = np.where(take, best, 0)
+        return actions[np.arange(n), chosen]
 
 
 def check_same_model(state: dict, cfg: TrainConfig, where) -> None:
