@@ -76,21 +76,22 @@ def plan(goal, current, lengths, ranges, generator) -> np.ndarray | None:
     return None
 
 
-def planned_policy(env, seed: int = 0):
+def planned_policy(env):
     """Act as a rate command straight at the planned pose, scaled so the fastest joint moves at
     top speed (the torque arm gets the command whose steady speed is that rate, as
-    `dls_policy` does). A new goal (a new episode) is planned afresh from the pose it finds."""
+    `dls_policy` does). A new goal (a new episode) is planned afresh from the pose it finds, with
+    random starts drawn from the goal and that pose alone: an episode plans the same whatever ran before."""
     physics = env.unwrapped.physics
     arm = physics.arm
     lengths, ranges = arm.link_lengths, arm.joint_ranges
     unlimited = np.isinf(ranges[:, 1])
     dt, top_speed = physics.control_dt, (1.5 if physics.mode == "torque" else 1.0)
-    generator = np.random.default_rng(seed)
     planned = {"goal": None, "pose": None}
 
     def act(_observation):
         goal, angles = physics.target(), physics.joint_angles()
         if planned["goal"] is None or not np.array_equal(goal, planned["goal"]):
+            generator = np.random.default_rng(list(np.concatenate([goal, angles]).view(np.uint32)))
             planned["goal"], planned["pose"] = goal.copy(), plan(goal, angles, lengths, ranges, generator)
         if planned["pose"] is None:
             return np.zeros(len(angles), dtype=np.float32)

@@ -89,3 +89,13 @@ def test_a_goal_at_the_inner_edge_is_planned_with_the_elbow_on_its_stop():
     pose = plan(goal, np.array([0.0, 0.0]), arm.link_lengths, arm.joint_ranges, np.random.default_rng(0))
     assert pose is not None and abs(pose[1]) > stop - STOP_MARGIN
     np.testing.assert_allclose(forward_kinematics(pose, arm.link_lengths)[-1], goal, atol=TOLERANCE)
+
+
+def test_an_episode_plans_the_same_whatever_ran_before():
+    env = make_env("three_link", "torque")
+    fresh, _ = evaluate(env, planned_policy(env), 3)
+    shared = planned_policy(env)
+    evaluate(env, shared, 5)  # other goals first
+    again, _ = evaluate(env, shared, 3)
+    env.close()
+    assert again == fresh
