@@ -105,7 +105,7 @@ def reference_markdown(rows: list[dict]) -> str:
              "|---|---|---:|---:|---:|---:|---|"]
     for r in rows:
         steps = "–" if r["median_steps_to_success"] is None else f"{r['median_steps_to_success']:.0f}"
-        lines.append(f"| {r['row']} | {r['reference']} | {r['episodes']} | {100 * r['success_rate']:.0f}% | {steps} | "
+        lines.append(f"| {r['row']} | {r['reference']} | {r['episodes']} | {100 * r['success_rate']:.1f}% | {steps} | "
                      f"{100 * r['mean_final_distance']:.1f} | {r['failures_never_reached']} / "
                      f"{r['failures_reached_not_held']} / {r['failures_ended_at_joint_limit']} |")
     return "\n".join(lines)

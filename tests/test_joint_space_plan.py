@@ -64,7 +64,7 @@ def test_the_reference_table_has_both_references_per_arm():
     rows = reference_rows([2], ["kinematic"], 3)
     assert [r["reference"] for r in rows] == ["DLS IK", "planned pose"]
     text = reference_markdown(rows)
-    assert "| 2 links kinematic | planned pose | 3 | 100% |" in text
+    assert "| 2 links kinematic | planned pose | 3 | 100.0% |" in text
 
 
 def test_reference_only_writes_both_rows_and_trains_nothing(tmp_path, capsys):
@@ -78,7 +78,7 @@ def test_reference_only_writes_both_rows_and_trains_nothing(tmp_path, capsys):
     assert [(r["row"], r["reference"], r["episodes"]) for r in rows] == [
         ("2 links torque", "DLS IK", "2"), ("2 links torque", "planned pose", "2")]
     assert sorted(p.name for p in out.iterdir()) == ["reference.csv"]
-    assert "| 2 links torque | planned pose | 2 | 100% |" in capsys.readouterr().out
+    assert "| 2 links torque | planned pose | 2 | 100.0% |" in capsys.readouterr().out
 
 
 def test_a_goal_at_the_inner_edge_is_planned_with_the_elbow_on_its_stop():
