@@ -78,6 +78,17 @@ class DDPGConfig:
     """pre-tanh magnitude past which saturation_l2 pulls back: at 4, tanh = 0.9993 of the full action and
     tanh' = 1.3e-3, so full actions stay free; at 2 (0.10.0), 0.96 and 0.07, where the 3-link torque arm scored
     3 points less (benchmarks/RESULTS.md, "0.11.0")"""
+    search_candidates: int = 0
+    """uniform random actions the critic scores at each of search_states states of an actor update (0 = off,
+    DDPG's actor loss alone): where its best beats the actor's own action by over search_margin, the actor is also
+    pulled towards it by search_weight * |mu(s) - a|^2. An option, not DDPG: the actor's gradient only moves it
+    near its own action, and a joint pressed on its stop needs one far from it (benchmarks/RESULTS.md, "0.17.0")"""
+    search_states: int = 1024
+    """states of each actor update's batch (its first rows, a random sample) that search_candidates scores"""
+    search_margin: float = 0.3
+    """how much more the critic must value a candidate than the actor's action before the actor is pulled to it"""
+    search_weight: float = 1.0
+    """weight of the pull towards a preferred candidate, per state of the searched rows"""
     bf16: bool | None = None
     """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX, a CUDA GPU)"""
 
@@ -150,12 +161,12 @@ _RANGES = {
     "tau": (0.0, 1.0, "a smoothing rate in [0, 1]"),
     "random_eps": (0.0, 1.0, "a probability in [0, 1]"),
 }
-_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step")
+_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "search_states")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
                  "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2",
-                 "saturation_l2", "saturation_knee")
+                 "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay", "n_step")
+             "policy_delay", "n_step", "search_candidates", "search_states")
 
 
 def _check(cfg: DDPGConfig) -> None:

@@ -225,6 +225,8 @@ class DDPG:
             if cfg.saturation_l2 > 0:
                 over = (pre_tanh.float().abs() - cfg.saturation_knee).clamp(min=0.0)
                 actor_loss = actor_loss + cfg.saturation_l2 * over.pow(2).mean()
+            if cfg.search_candidates > 0:
+                actor_loss = actor_loss + cfg.search_weight * self._search_pull(obs, action, actor_q)
             if cfg.action_l2 > 0:
                 # Pulls the policy towards zero where the critic is flat, so an arm
                 # whose zero action means "stay" stops chattering on the goal.
@@ -243,6 +245,22 @@ class DDPG:
         return {"critic_loss": critic_loss.item(),
                 "actor_loss": self._last_actor_loss,
                 "q_mean": q.mean().item()}
+
+    def _search_pull(self, obs: torch.Tensor, action: torch.Tensor, actor_q: torch.Tensor) -> torch.Tensor:
+        """mean over the searched states of |mu(s) - a*|^2, where a* is the best of search_candidates
+        uniform actions and the critic values it over search_margin above mu(s); 0 elsewhere. The
+        candidates come from the agent's generator, which a checkpoint keeps: a resume draws the same."""
+        cfg = self.config
+        n, k, m = min(cfg.search_states, obs.shape[0]), cfg.search_candidates, action.shape[1]
+        low, high = self.actor.action_bias - self.actor.action_scale, self.actor.action_bias + self.actor.action_scale
+        draws = torch.as_tensor(self.rng.random((n * k, m), dtype=np.float32), device=obs.device)
+        candidates = low + (high - low) * draws
+        with torch.no_grad(), self._autocast():
+            scores = self.critic(obs[:n].repeat_interleave(k, dim=0), candidates).float().view(n, k)
+        best, index = scores.max(dim=1)
+        preferred = (best > actor_q[:n].detach().view(-1) + cfg.search_margin).float()
+        targets = candidates.view(n, k, m)[torch.arange(n, device=obs.device), index]
+        return (preferred * (action[:n] - targets).pow(2).sum(dim=1)).mean()
 
     def actor_lr(self) -> float:
         """The actor learning rate for the next update, on the linear decay if one is set.

@@ -78,3 +78,49 @@ def test_evaluate_names_the_policy_it_acted_with(tmp_path):
     refused = subprocess.run([sys.executable, "-m", "arm_mj.evaluate", "--checkpoint", str(out),
                               "--search-margin", "-1"], env=env, capture_output=True, text=True, timeout=300)
     assert refused.returncode == 2 and "--search-margin" in refused.stderr
+
+
+def test_the_actor_update_pulls_towards_a_candidate_only_where_the_critic_prefers_it():
+    agent = DDPG(5, np.array([-1.0, -1.0]), np.array([1.0, 1.0]),
+                 DDPGConfig(actor_hidden=(8,), critic_hidden=(8,), obs_norm=False, search_candidates=64,
+                            search_states=4), device="cpu")
+    obs = torch.as_tensor(np.random.default_rng(3).normal(size=(6, 5)), dtype=torch.float32)
+    action = torch.zeros(6, 2, requires_grad=True)
+    peak = torch.tensor([0.9, -0.9])
+    agent.critic = _PeakedCritic(peak.tolist())
+    actor_q = agent.critic(obs, action)
+    pull = agent._search_pull(obs, action, actor_q)
+    (grad,) = torch.autograd.grad(pull, action)
+    # Only the first search_states rows are searched, and each is pulled towards the peak.
+    assert pull.item() > 0 and (grad[4:] == 0).all()
+    assert (grad[:4, 0] < 0).all() and (grad[:4, 1] > 0).all()  # descending the loss moves a towards (0.9, -0.9)
+    agent.config.search_margin = 100.0  # no candidate is that much better: no pull
+    assert agent._search_pull(obs, action, actor_q).item() == 0.0
+
+
+def test_search_is_off_by_default_and_its_updates_replay_from_a_checkpoint():
+    from agents.buffer import ReplayBatch
+
+    rng = np.random.default_rng(0)
+    batch = ReplayBatch(rng.normal(size=(64, 5)).astype(np.float32), rng.uniform(-1, 1, (64, 2)).astype(np.float32),
+                        rng.normal(size=64).astype(np.float32), rng.normal(size=(64, 5)).astype(np.float32),
+                        np.zeros(64, bool), np.zeros(64, bool))
+    assert DDPGConfig().search_candidates == 0
+
+    def trained(agent, updates):
+        for _ in range(updates):
+            agent.update(batch)
+        return agent
+
+    cfg = DDPGConfig(actor_hidden=(16,), critic_hidden=(16,), batch_size=64, search_candidates=8, search_states=32,
+                     search_margin=0.0)  # an untrained critic prefers no candidate by 0.3
+    make = lambda: DDPG(5, np.array([-1.0, -1.0]), np.array([1.0, 1.0]), cfg, device="cpu", seed=1)
+    straight = trained(make(), 6)
+    resumed = make()
+    resumed.load_state_dict(trained(make(), 3).state_dict())
+    trained(resumed, 3)
+    for a, b in zip(straight.actor.parameters(), resumed.actor.parameters()):
+        assert torch.equal(a, b)
+    plain = trained(DDPG(5, np.array([-1.0, -1.0]), np.array([1.0, 1.0]),
+                         DDPGConfig(actor_hidden=(16,), critic_hidden=(16,), batch_size=64), device="cpu", seed=1), 6)
+    assert not all(torch.equal(a, b) for a, b in zip(straight.actor.parameters(), plain.actor.parameters()))
