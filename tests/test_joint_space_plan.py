@@ -99,3 +99,31 @@ def test_an_episode_plans_the_same_whatever_ran_before():
     again, _ = evaluate(env, shared, 3)
     env.close()
     assert again == fresh
+
+
+def test_the_figure_draws_both_references_beside_the_learners(tmp_path):
+    from unittest import mock
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from benchmarks import n_links
+
+    table = [{"row": f"{n} links torque", "success_iqm": s, "success_iqm_low": s - 0.05, "success_iqm_high": s + 0.03,
+              "median_steps_to_success": 62.0} for n, s in ((2, 0.97), (3, 0.92), (4, 0.88))]
+    reference = [{"row": f"{n} links torque", "links": n, "mode": "torque", "reference": name, "success_rate": s,
+                  "median_steps_to_success": 60.0}
+                 for n in (2, 3, 4) for name, s in (("DLS IK", 1.0 - 0.04 * (n - 2)), ("planned pose", 1.0))]
+    closed = []
+    with mock.patch.object(plt, "close", side_effect=closed.append):
+        n_links.plot(table, reference, tmp_path / "n.png")
+    (figure,) = closed
+    for axes in figure.axes:  # the success panel and the steps panel
+        lines = {line.get_label(): line for line in axes.get_lines()}
+        assert lines["planned pose torque"].get_linestyle() == ":" and lines["DLS IK torque"].get_linestyle() == "--"
+    success = {line.get_label(): list(line.get_ydata()) for line in figure.axes[0].get_lines()}
+    assert success["planned pose torque"] == [100.0, 100.0, 100.0] and success["DLS IK torque"] == [100.0, 96.0, 92.0]
+    assert (tmp_path / "n.png").stat().st_size > 10_000
+    plt.close(figure)
