@@ -246,6 +246,18 @@ class DDPG:
                 "actor_loss": self._last_actor_loss,
                 "q_mean": q.mean().item()}
 
+    @torch.no_grad()
+    def critic_preferred(self, obs: torch.Tensor, base_q: torch.Tensor, candidates: torch.Tensor,
+                         margin: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """(best, preferred): for each of n normalised states, the candidate action (of its k in
+        `candidates`, shape (n, k, m)) the critic values most, and whether it values it more than
+        `base_q` (shape (n,)) by over `margin`. Shared by the actor update's search and
+        arm_mj.run.policy.CriticSearchPolicy; the caller picks the precision (autocast or not)."""
+        n, k, m = candidates.shape
+        scores = self.critic(obs.repeat_interleave(k, dim=0), candidates.reshape(n * k, m)).float().view(n, k)
+        top, index = scores.max(dim=1)
+        return candidates[torch.arange(n, device=obs.device), index], top > base_q.view(-1) + margin
+
     def _search_pull(self, obs: torch.Tensor, action: torch.Tensor, actor_q: torch.Tensor) -> torch.Tensor:
         """mean over the searched states of |mu(s) - a*|^2, where a* is the best of search_candidates
         uniform actions and the critic values it over search_margin above mu(s); 0 elsewhere. The
@@ -254,13 +266,10 @@ class DDPG:
         n, k, m = min(cfg.search_states, obs.shape[0]), cfg.search_candidates, action.shape[1]
         low, high = self.actor.action_bias - self.actor.action_scale, self.actor.action_bias + self.actor.action_scale
         draws = torch.as_tensor(self.rng.random((n * k, m), dtype=np.float32), device=obs.device)
-        candidates = low + (high - low) * draws
-        with torch.no_grad(), self._autocast():
-            scores = self.critic(obs[:n].repeat_interleave(k, dim=0), candidates).float().view(n, k)
-        best, index = scores.max(dim=1)
-        preferred = (best > actor_q[:n].detach().view(-1) + cfg.search_margin).float()
-        targets = candidates.view(n, k, m)[torch.arange(n, device=obs.device), index]
-        return (preferred * (action[:n] - targets).pow(2).sum(dim=1)).mean()
+        candidates = (low + (high - low) * draws).view(n, k, m)
+        with self._autocast():
+            targets, preferred = self.critic_preferred(obs[:n], actor_q[:n].detach(), candidates, cfg.search_margin)
+        return (preferred.float() * (action[:n] - targets).pow(2).sum(dim=1)).mean()
 
     def actor_lr(self) -> float:
         """The actor learning rate for the next update, on the linear decay if one is set.

@@ -57,20 +57,16 @@ class CriticSearchPolicy:
 
         agent = self.agent
         greedy = agent.act_batch(obs, explore=False)  # (n, m)
-        actions = np.concatenate([greedy[:, None], self._candidates(obs).astype(np.float32)], axis=1)  # (n, 1 + K, m)
-        n, k, m = actions.shape
         was_training = agent.critic.training
         agent.critic.eval()  # batch norm, where configured, must not move on these states
         with torch.no_grad():
             obs_t = agent._norm(torch.as_tensor(np.asarray(obs, dtype=np.float32), device=agent.device))
-            q = agent.critic(obs_t.repeat_interleave(k, dim=0),
-                             torch.as_tensor(actions.reshape(n * k, m), device=agent.device)).float()
+            greedy_t = torch.as_tensor(greedy, device=agent.device)
+            best, preferred = agent.critic_preferred(
+                obs_t, agent.critic(obs_t, greedy_t).float(),
+                torch.as_tensor(self._candidates(obs), dtype=torch.float32, device=agent.device), self.margin)
         agent.critic.train(was_training)
-        q = q.reshape(n, k).cpu().numpy()
-        best = q.argmax(axis=1)
-        take = q[np.arange(n), best] > q[:, 0] + self.margin
-        chosen = np.where(take, best, 0)
-        return actions[np.arange(n), chosen]
+        return np.where(preferred.cpu().numpy()[:, None], best.cpu().numpy(), greedy).astype(np.float32)
 
 
 def check_same_model(state: dict, cfg: TrainConfig, where) -> None:
