@@ -61,14 +61,14 @@ def plan(goal, current, lengths, ranges, generator) -> np.ndarray | None:
     STOP_MARGIN from the stops where they can; a goal at the inner edge of the annulus (the
     elbow folded onto its stop) is reached on the stop itself."""
     unlimited = np.isinf(ranges[:, 1])
-    starts = None
+    bounds = lambda margin: (np.where(unlimited, -np.inf, ranges[:, 0] + margin),
+                             np.where(unlimited, np.inf, ranges[:, 1] - margin))
+    low, high = bounds(STOP_MARGIN)
+    starts = np.vstack([np.clip(current, low, high),
+                        generator.uniform(np.where(unlimited, -np.pi, low), np.where(unlimited, np.pi, high),
+                                          (STARTS - 1, len(current)))])
     for margin in (STOP_MARGIN, 0.0):
-        low = np.where(unlimited, -np.inf, ranges[:, 0] + margin)
-        high = np.where(unlimited, np.inf, ranges[:, 1] - margin)
-        if starts is None:
-            sample_low, sample_high = np.where(unlimited, -np.pi, low), np.where(unlimited, np.pi, high)
-            starts = np.vstack([np.clip(current, low, high),
-                                generator.uniform(sample_low, sample_high, (STARTS - 1, len(current)))])
+        low, high = bounds(margin)
         poses, converged = solve_poses(goal, lengths, low, high, np.clip(starts, low, high))
         if converged.any():
             poses = poses[converged]
