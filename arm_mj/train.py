@@ -94,7 +94,7 @@ def main(argv=None) -> int:
         from arm_mj.run.rundir import check_fresh
 
         train_cfg = TrainConfig(**run_changes)
-        agent_cfg = default_agent_config(train_cfg.mode, **agent_changes)
+        agent_cfg = default_agent_config(train_cfg.mode, train_cfg.model, **agent_changes)
         resolved = train_cfg.resolved()
         load_arm(resolved.model, resolved.mode)  # a bad model file is reported before anything starts
         check_fresh(Path(resolved.out))

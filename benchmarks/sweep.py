@@ -67,7 +67,7 @@ class Cell:
         from arm_mj.run.config import default_agent_config
 
         overrides = dict(self.agent)
-        return default_agent_config(self.mode, **overrides) if self.mode_defaults else DDPGConfig(**overrides)
+        return default_agent_config(self.mode, self.model, **overrides) if self.mode_defaults else DDPGConfig(**overrides)
 
 
 def finished_summary(cell: Cell, directory: str | Path) -> dict | None:

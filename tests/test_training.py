@@ -217,6 +217,35 @@ def test_every_mode_decays_the_actor_rate_and_only_the_kinematic_one_adds_unifor
     assert default_agent_config("torque", actor_lr_final=None).actor_lr_final is None  # the user can switch it off
 
 
+def test_only_the_four_link_kinematic_and_torque_arms_train_toward_the_critic_s_candidates():
+    import dataclasses
+
+    from arm_mj.run.config import default_agent_config
+
+    for model, mode in (("four_link", "kinematic"), ("four_link", "torque"), ("some/dir/four_link.xml", "torque")):
+        assert default_agent_config(mode, model).search_candidates == 8, (model, mode)
+    for model, mode in (("four_link", "position"), ("three_link", "torque"), ("two_link", "kinematic"),
+                        ("five_link", "torque"), (None, "torque")):
+        assert default_agent_config(mode, model).search_candidates == 0, (model, mode)
+    assert default_agent_config("torque", "four_link", search_candidates=0).search_candidates == 0  # the user's flag wins
+    # Everything else is the mode's defaults.
+    assert dataclasses.replace(default_agent_config("kinematic", "four_link"), search_candidates=0) \
+        == default_agent_config("kinematic")
+    from benchmarks.sweep import Cell
+
+    assert Cell("four_link", "torque", 0).agent_config() == default_agent_config("torque", "four_link")  # n_links' cells
+
+
+@pytest.mark.parametrize("model, extra, expected", [("four_link", (), 8), ("four_link", ("--search-candidates", "0"), 0),
+                                                    ("two_link", (), 0)])
+def test_train_cli_applies_the_arm_s_default_under_the_user_s_flag(tmp_path, model, extra, expected):
+    out = tmp_path / "run"
+    result = _train(["--model", model, "--mode", "torque", "--total-steps", "50", "--eval-every", "50",
+                     "--out", str(out), *TINY, *extra], timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert json.loads((out / "config.json").read_text())["agent"]["search_candidates"] == expected
+
+
 @pytest.mark.parametrize("extra, expected", [((), 1e-4), (("--actor-lr-final", "0.0005"), 5e-4)])
 def test_train_cli_applies_the_mode_default_under_the_user_s_flag(tmp_path, extra, expected):
     out = tmp_path / "run"
