@@ -4,7 +4,10 @@
     python -m arm_mj.train --resume runs/two_link-kinematic-random-s0
 
 Every field of TrainConfig and of the agent's DDPGConfig is an option
-(--gamma, --batch-size, --actor-hidden 512 64, ...).
+(--gamma, --batch-size, --actor-hidden 512 64, ...). The defaults shown are
+DDPGConfig's; the plain command sets some fields over them by mode and arm
+(arm_mj.run.config: AGENT_DEFAULTS, MODE_AGENT_DEFAULTS, ARM_AGENT_DEFAULTS),
+and a run prints the config it trains with.
 """
 
 from __future__ import annotations
