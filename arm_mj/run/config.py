@@ -72,11 +72,11 @@ MODE_AGENT_DEFAULTS: dict[str, dict] = {
 ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # The 4-link arms stop short of 90 % with a joint on its stop: the actor's gradient only moves
     # it near its own action, and the critic already values actions far from it more. Trained
-    # toward the best of 8 uniform candidates the critic scores, each run of seeds 0-1 held more
+    # toward the best of 8 uniform candidates the critic scores, each of seeds 0-2 held more
     # held-out goals at half the plain budget (300k) than the same seed without (AMX bf16, 0.11.0;
-    # an fp32 torque seed 0 held 85.4 %): torque 90.8 / 88.0 % against 85.2 / 87.2, kinematic
-    # 89.0 / 89.8 against 84.6 / 83.0, as many as the defaults held at 600k (benchmarks/RESULTS.md,
-    # "0.18.0"). Measured at 4 links only.
+    # an fp32 torque seed 0 held 85.4 %): torque 90.8 / 88.0 / 89.0 % against 85.2 / 87.2 / 80.6,
+    # kinematic 89.0 / 89.8 / 87.4 against 84.6 / 83.0 / 85.0, means as high as the defaults' at
+    # 600k (benchmarks/RESULTS.md, "0.18.0"). Measured at 4 links only.
     ("four_link", mode): {"search_candidates": 8} for mode in ("kinematic", "torque")
 }
 """DDPGConfig fields the plain command sets for one (arm, mode), over MODE_AGENT_DEFAULTS and under any the user gives"""
