@@ -78,7 +78,8 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # kinematic 89.0 / 89.8 / 87.4 against 84.6 / 83.0 / 85.0, means as high as the defaults' at
     # 600k. At the 600k plain budget: torque 92.8 / 92.6 / 90.2 %, kinematic 87.2 / 90.4 / 88.8 %
     # (the old defaults: 91.8 / 91.2 / 83.6 and 86.4 / 90.0 / 86.8; benchmarks/RESULTS.md, "0.18.0").
-    # Measured at 4 links only.
+    # At 5 links one seed went opposite ways at 800k (kinematic 81.2 -> 84.4 %, torque 85.8 -> 82.8 %;
+    # RESULTS, "5 links with the option"), so those arms keep their defaults.
     ("four_link", mode): {"search_candidates": 8} for mode in ("kinematic", "torque")
 }
 """DDPGConfig fields the plain command sets for one (arm, mode), over MODE_AGENT_DEFAULTS and under any the user gives"""
