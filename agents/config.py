@@ -89,6 +89,11 @@ class DDPGConfig:
     """how much more the critic must value a candidate than the actor's action before the actor is pulled to it"""
     search_weight: float = 1.0
     """weight of the pull towards a preferred candidate, per state of the searched rows"""
+    chain_angles: int = 0
+    """links of a planar chain whose end points open the observation (the arm's): cos and sin of its joint angles,
+    computed from those points, are appended to the networks' input (agents/features.py; 0 = off, the observation
+    alone). An option, not DDPG: the points give a joint's nearness to its stop only through products of
+    coordinates"""
     bf16: bool | None = None
     """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX, a CUDA GPU)"""
 
@@ -164,9 +169,9 @@ _RANGES = {
 _POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "search_states")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
                  "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2",
-                 "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight")
+                 "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight", "chain_angles")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay", "n_step", "search_candidates", "search_states")
+             "policy_delay", "n_step", "search_candidates", "search_states", "chain_angles")
 
 
 def _check(cfg: DDPGConfig) -> None:

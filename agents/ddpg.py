@@ -9,6 +9,7 @@ import torch.nn.functional as F
 
 from .buffer import ReplayBatch
 from .config import DDPGConfig
+from .features import chain_angles
 from .networks import Actor, Critic, ObsNormalizer
 from .noise import make_noise
 from .rng import get_rng_state, set_rng_state
@@ -56,16 +57,20 @@ class DDPG:
         self.action_high = np.asarray(action_high, dtype=np.float32).reshape(-1)
         self.act_dim = self.action_low.size
         self.obs_dim = int(obs_dim)
+        if 2 * cfg.chain_angles > self.obs_dim:
+            raise ValueError(f"chain_angles = {cfg.chain_angles} needs {2 * cfg.chain_angles} observation values "
+                             f"for the chain's points, but the observation has {self.obs_dim}: give the arm's link count")
+        net_in = self.obs_dim + 2 * cfg.chain_angles
 
         # Weights are drawn from a private seed inside fork_rng, so the same seed
         # gives the same networks without disturbing the caller's global torch RNG.
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.actor = Actor(obs_dim, self.action_low, self.action_high,
+            self.actor = Actor(net_in, self.action_low, self.action_high,
                                cfg.actor_hidden, cfg.norm)
-            self.critic = Critic(obs_dim, self.act_dim, cfg.critic_hidden, cfg.norm)
+            self.critic = Critic(net_in, self.act_dim, cfg.critic_hidden, cfg.norm)
             # Drawn after the first two, so a seed's actor and critic do not depend on the option.
-            self.critic2 = Critic(obs_dim, self.act_dim, cfg.critic_hidden, cfg.norm) if cfg.twin_critic else None
+            self.critic2 = Critic(net_in, self.act_dim, cfg.critic_hidden, cfg.norm) if cfg.twin_critic else None
         # Identity until enabled: with obs_norm off the statistics never move from (0, 1)
         # and the clip at 5 std is far outside normalised observations.
         self.obs_norm = ObsNormalizer(obs_dim).to(self.device)
@@ -165,7 +170,12 @@ class DDPG:
         return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16)
 
     def _norm(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.obs_norm(obs) if self.config.obs_norm else obs
+        """The networks' input from raw observations: standardised where obs_norm is on, with the
+        chain's joint-angle features after it where chain_angles is."""
+        inputs = self.obs_norm(obs) if self.config.obs_norm else obs
+        if self.config.chain_angles:
+            inputs = torch.cat([inputs, chain_angles(obs, self.config.chain_angles)], dim=-1)
+        return inputs
 
     @torch.no_grad()
     def td_target(self, batch: ReplayBatch) -> torch.Tensor:
