@@ -80,13 +80,32 @@ class ReplayBuffer:
         self.pos = int((self.pos + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
-    def sample(self, batch_size: int, n_step: int = 1, gamma: float = 1.0) -> ReplayBatch:
-        """Uniform rows; with n_step > 1 each row's reward is the discounted sum of up to n_step
-        rewards of the same env (D4PG's n-step return), cut after a termination or truncation and
-        at the newest row, with next_obs, terminated and discounts (gamma ** steps) of its last step."""
+    def sample_rows(self, batch_size: int) -> np.ndarray:
+        """The uniform rows `sample` would draw next (the same draw from the buffer's generator)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        idx = self.rng.integers(0, self.size, size=batch_size)
+        return self.rng.integers(0, self.size, size=batch_size)
+
+    def future_rows(self, rows: np.ndarray, horizon: int) -> np.ndarray:
+        """Hindsight replay's "future" strategy (Andrychowicz et al., 2017): for each row, a row of the
+        same env and episode drawn uniformly from it and the `horizon` transitions after it, stopping at
+        the episode's end and at the newest row."""
+        newer = (self.pos - 1 - rows) % self.capacity
+        ahead = np.zeros(len(rows), dtype=np.int64)
+        going = ~(self.terminated[rows] | self.truncated[rows])
+        for k in range(1, horizon + 1):
+            going &= k * self.stride <= newer
+            ahead += going
+            row = (rows + k * self.stride) % self.capacity
+            going &= ~(self.terminated[row] | self.truncated[row])
+        return (rows + self.rng.integers(0, ahead + 1) * self.stride) % self.capacity
+
+    def sample(self, batch_size: int, n_step: int = 1, gamma: float = 1.0, rows: np.ndarray | None = None) -> ReplayBatch:
+        """Uniform rows; with n_step > 1 each row's reward is the discounted sum of up to n_step
+        rewards of the same env (D4PG's n-step return), cut after a termination or truncation and
+        at the newest row, with next_obs, terminated and discounts (gamma ** steps) of its last step.
+        `rows`: these rows instead of a fresh draw (from `sample_rows`)."""
+        idx = self.sample_rows(batch_size) if rows is None else rows
         if n_step == 1:
             return ReplayBatch(*(getattr(self, name)[idx] for name in _FIELDS))
         # Rows written after each sampled one; the same env's k-th next row exists if k * stride <= newer.

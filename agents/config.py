@@ -89,6 +89,13 @@ class DDPGConfig:
     """how much more the critic must value a candidate than the actor's action before the actor is pulled to it"""
     search_weight: float = 1.0
     """weight of the pull towards a preferred candidate, per state of the searched rows"""
+    her_fraction: float = 0.0
+    """share of each sampled batch whose goal is replaced by where the finger got to later in the same
+    episode, hindsight experience replay's "future" goals (Andrychowicz et al., 2017; 0 = off): the critic
+    learns, from every state it visited, which of the places the arm went on to reach are worth what. Needs
+    the training loop's goal relabeler (the arm_mj task gives one)"""
+    her_horizon: int = 50
+    """how many transitions ahead, within the episode, a hindsight goal is drawn from"""
     chain_angles: int = 0
     """links of a planar chain whose end points open the observation (the arm's): cos and sin of its joint angles,
     computed from those points, are appended to the networks' input (agents/features.py; 0 = off, the observation
@@ -165,13 +172,14 @@ _RANGES = {
     "gamma": (0.0, 1.0, "a discount in [0, 1]"),
     "tau": (0.0, 1.0, "a smoothing rate in [0, 1]"),
     "random_eps": (0.0, 1.0, "a probability in [0, 1]"),
+    "her_fraction": (0.0, 1.0, "a share in [0, 1]"),
 }
-_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "search_states")
+_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "search_states", "her_horizon")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
                  "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2",
                  "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight", "chain_angles")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay", "n_step", "search_candidates", "search_states", "chain_angles")
+             "policy_delay", "n_step", "search_candidates", "search_states", "chain_angles", "her_horizon")
 
 
 def _check(cfg: DDPGConfig) -> None:
@@ -194,6 +202,8 @@ def _check(cfg: DDPGConfig) -> None:
     for name in _NON_NEGATIVE:
         if getattr(cfg, name) < 0:
             raise ValueError(f"{name} must be zero or more, got {getattr(cfg, name)!r}")
+    if cfg.her_fraction > 0 and cfg.n_step > 1:
+        raise ValueError("her_fraction needs n_step = 1: a hindsight goal changes every reward an n-step return sums")
     if cfg.actor_lr_final is not None and not (math.isfinite(cfg.actor_lr_final) and cfg.actor_lr_final > 0):
         raise ValueError(f"actor_lr_final must be positive, got {cfg.actor_lr_final!r}")
     if cfg.actor_lr_final is not None and cfg.actor_lr_decay_updates < 1:

@@ -66,10 +66,10 @@ def test_evaluate_cli_reports_the_held_out_success(smoke_run, tmp_path):
     assert len(report["episodes_detail"]) == 3
 
 
-@pytest.mark.parametrize("num_envs", ["1", "16"])
-def test_resume_after_kill_9_continues_exactly(tmp_path, num_envs):
+@pytest.mark.parametrize("num_envs,options", [("1", []), ("16", []), ("16", ["--her-fraction", "0.5"])])
+def test_resume_after_kill_9_continues_exactly(tmp_path, num_envs, options):
     common = ["--model", "two_link", "--mode", "kinematic", "--total-steps", "1600", "--eval-every", "400",
-              "--checkpoint-every", "200", *TINY, "--num-envs", num_envs]
+              "--checkpoint-every", "200", *TINY, "--num-envs", num_envs, *options]
     whole = tmp_path / "whole"
     assert _train([*common, "--out", str(whole)], timeout=300).returncode == 0
 

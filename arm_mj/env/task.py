@@ -294,6 +294,29 @@ class ReachTask(base.Task):
     def get_reward(self, physics: ArmPhysics) -> float:
         return float(sum(self.reward_terms(physics).values()))
 
+    def relabel(self, obs: np.ndarray, next_obs: np.ndarray, achieved: np.ndarray):
+        """(obs, next_obs, rewards) of transitions, (B, obs_size) flat observations each, as if their
+        goal had been where the finger is in the observations `achieved`: hindsight replay's goals.
+        Points and velocities stay; the point-to-goal vectors, the on-goal flags and the reward are
+        those the task gives for that goal. The tutorial's reward only."""
+        if self.reward_type == "tolerance":
+            raise ValueError("hindsight goals need the tutorial's distance reward, not the tolerance reward")
+        n = self.n
+        # The observation's points are / R from the base, its vectors / 2R: a goal at the finger's
+        # point g (/ R) gives the vectors (g - point) / 2 and the distance reward -|g - finger| / 2.
+        goal = achieved[:, 2 * n - 2 : 2 * n]
+        inside = self.half_size / self.reach
+        out = []
+        for o in (obs, next_obs):
+            o = np.array(o, copy=True)
+            points = o[:, : 2 * n].reshape(-1, n, 2)
+            o[:, 2 * n : 4 * n] = ((goal[:, None, :] - points) / 2).reshape(-1, 2 * n)
+            o[:, 4 * n] = (np.abs(goal - o[:, 2 * n - 2 : 2 * n]) < inside).all(axis=1)
+            out.append(o)
+        gap = goal - next_obs[:, 2 * n - 2 : 2 * n]
+        rewards = -np.hypot(gap[:, 0], gap[:, 1]) / 2 + out[1][:, 4 * n]
+        return out[0], out[1], rewards.astype(np.float32)
+
     @property
     def succeeded(self) -> bool:
         """The hold rule is met: more than `hold_steps` consecutive on-goal steps."""

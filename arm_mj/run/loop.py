@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents import DDPG, DDPGConfig, ReplayBuffer
+from agents.buffer import ReplayBatch
 from agents.ddpg import precision_name
 from agents.rng import get_rng_state, set_rng_state
 from agents.threads import ThreadTuner
@@ -226,6 +227,20 @@ def config_changes(a: dict | None, b: dict) -> list[str]:
     return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
 
 
+def sample_batch(buffer: ReplayBuffer, cfg: DDPGConfig, relabel: Callable | None) -> ReplayBatch:
+    """One update's batch; with her_fraction, that share of its rows takes a hindsight goal."""
+    if cfg.her_fraction == 0:
+        return buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma)
+    rows = buffer.sample_rows(cfg.batch_size)
+    batch = buffer.sample(cfg.batch_size, rows=rows)
+    pick = np.flatnonzero(buffer.rng.random(len(rows)) < cfg.her_fraction)
+    achieved = buffer.next_obs[buffer.future_rows(rows[pick], cfg.her_horizon)]
+    obs, next_obs, rewards = relabel(batch.obs[pick], batch.next_obs[pick], achieved)
+    batch.obs[pick], batch.next_obs[pick], batch.rewards[pick] = obs, next_obs, rewards
+    batch.terminated[pick] = False  # the hold rule counts the episode's own goal, not this one
+    return batch
+
+
 def train_agent(
     make_env: Callable[[], object],
     agent_cfg: DDPGConfig,
@@ -243,6 +258,7 @@ def train_agent(
     progress: bool = True,
     on_evaluation: Callable[[int, dict, float], bool | None] | None = None,
     thread_tuner: ThreadTuner | None = None,
+    relabel: Callable | None = None,
 ) -> RunResult:
     """Train DDPG on `make_env()` under `schedule`, writing into `out`.
 
@@ -257,6 +273,8 @@ def train_agent(
     ends the run there.
     `thread_tuner` times the updates and picks torch's thread count for them (None: leave
     it as it is); any count gives the same numbers.
+    `relabel(obs, next_obs, achieved) -> (obs, next_obs, rewards)`: the task's hindsight goals, which
+    `agent_cfg.her_fraction` needs (arm_mj.env.task.ArmTask.relabel).
     `seed_env_reset`: the training env's first reset is reset(seed=seed); False
     keeps the env's own seeding (a dm_control task is seeded at construction).
     A new run refuses a directory that holds one; one process at a time holds
@@ -269,14 +287,18 @@ def train_agent(
         return _train_locked(make_env, agent_cfg, evaluator, out, schedule, seed=seed, seed_env_reset=seed_env_reset,
                              device=device, resume=resume, run_config=run_config, metadata=metadata,
                              buffer_capacity=buffer_capacity,
-                             progress=progress, on_evaluation=on_evaluation, thread_tuner=thread_tuner)
+                             progress=progress, on_evaluation=on_evaluation, thread_tuner=thread_tuner,
+                             relabel=relabel)
 
 
 def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_env_reset, device, resume, run_config,
-                  metadata, buffer_capacity, progress, on_evaluation, thread_tuner) -> RunResult:
+                  metadata, buffer_capacity, progress, on_evaluation, thread_tuner, relabel) -> RunResult:
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
 
+    if agent_cfg.her_fraction > 0 and relabel is None:
+        raise ValueError("her_fraction needs a goal relabeler for this env (the arm_mj task's); this one has none: "
+                         "leave her_fraction at 0")
     state = checkpoint.load(out) if resume else None
     if state is not None:
         changed = config_changes(state["agent"]["config"], agent_cfg.to_dict())
@@ -391,7 +413,7 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
         if step >= cfg.learning_starts:
             update_credit += cfg.updates_per_step * collector.num_envs
             while update_credit >= 1.0:
-                batch = buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma)
+                batch = sample_batch(buffer, cfg, relabel)
                 with timed_update:
                     losses = agent.update(batch)
                 update_credit -= 1.0

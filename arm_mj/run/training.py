@@ -89,6 +89,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
             seed=cfg.seed, device=cfg.device, resume=resume, run_config=dataclasses.asdict(cfg),
             metadata={"model_path": arm.source, "model_fingerprint": arm.fingerprint()},
             buffer_capacity=min(agent_cfg.buffer_size, transitions(cfg)), progress=progress, thread_tuner=tuner,
+            relabel=eval_env.unwrapped.task.relabel,
         )
     finally:
         torch.set_num_threads(threads_before)  # as the caller had it, whatever the run chose
