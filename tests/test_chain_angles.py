@@ -40,9 +40,9 @@ def test_the_networks_take_the_features_and_a_checkpoint_brings_them_back():
     state = {"obs_dim": 9, "agent": {**agent.state_dict(), "config": cfg.to_dict()}}
     back = agent_from_state(state, type("Space", (), {"low": -np.ones(2), "high": np.ones(2)}))
     np.testing.assert_array_equal(back.act_batch(obs, explore=False), agent.act_batch(obs, explore=False))
-    # The features reach the actor: moving only the second point turns the second joint.
+    # The features follow the points: moving only the second point turns the second joint.
     moved = obs.copy()
-    moved[:, 2:4] = obs[:, 0:2] + (obs[:, 0:2] - 0.0)[:, ::-1] * np.array([-1, 1], np.float32)
+    moved[:, 2:4] += 0.5
     assert not np.array_equal(agent._norm(torch.as_tensor(moved))[:, 9:], agent._norm(torch.as_tensor(obs))[:, 9:])
 
 

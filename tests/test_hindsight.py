@@ -27,7 +27,7 @@ def test_the_episodes_own_goal_gives_back_its_observations_and_rewards(model, mo
     task, n = env.unwrapped.task, env.unwrapped.task.n
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=1)
-    goal = (env.unwrapped.physics.data.mocap_pos[0][:2] - env.unwrapped.physics.base) / task.reach
+    goal = env.unwrapped.physics.target() / task.reach  # the goal from the base, / R as the points
     seen = []
     for _ in range(60):
         nxt, r, term, trunc, _ = env.step(rng.uniform(-1, 1, n))
