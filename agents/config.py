@@ -45,6 +45,12 @@ class DDPGConfig:
     """exploration noise std after the decay"""
     random_eps: float = 0.0
     """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's random_eps"""
+    random_repeat: float = 0.0
+    """exponent mu of the zeta distribution, P(k) ~ k^-mu, of how many steps each uniform exploring action
+    is held (temporally-extended epsilon-greedy, Dabney et al., 2021; above 1; 0 = one step, HER's
+    random_eps): a joint on its stop unfolds only under many steps of the same push"""
+    random_repeat_max: int = 20
+    """the most steps a held uniform action lasts"""
     ou_theta: float = 0.15
     """mean-reversion rate of the Ornstein-Uhlenbeck noise"""
     updates_per_step: float = 0.0625
@@ -174,12 +180,14 @@ _RANGES = {
     "random_eps": (0.0, 1.0, "a probability in [0, 1]"),
     "her_fraction": (0.0, 1.0, "a share in [0, 1]"),
 }
-_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "search_states", "her_horizon")
+_POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "search_states", "her_horizon",
+             "random_repeat_max")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
                  "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2",
                  "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight", "chain_angles")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay", "n_step", "search_candidates", "search_states", "chain_angles", "her_horizon")
+             "policy_delay", "n_step", "search_candidates", "search_states", "chain_angles", "her_horizon",
+             "random_repeat_max")
 
 
 def _check(cfg: DDPGConfig) -> None:
@@ -202,6 +210,10 @@ def _check(cfg: DDPGConfig) -> None:
     for name in _NON_NEGATIVE:
         if getattr(cfg, name) < 0:
             raise ValueError(f"{name} must be zero or more, got {getattr(cfg, name)!r}")
+    if cfg.random_repeat != 0 and not cfg.random_repeat > 1:
+        raise ValueError(f"random_repeat must be 0 (off) or a zeta exponent above 1, got {cfg.random_repeat!r}")
+    if cfg.random_repeat > 0 and cfg.random_eps == 0:
+        raise ValueError("random_repeat holds the uniform actions random_eps starts: give random_eps above 0")
     if cfg.her_fraction > 0 and cfg.n_step > 1:
         raise ValueError("her_fraction needs n_step = 1: a hindsight goal changes every reward an n-step return sums")
     if cfg.actor_lr_final is not None and not (math.isfinite(cfg.actor_lr_final) and cfg.actor_lr_final > 0):

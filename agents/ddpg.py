@@ -11,7 +11,7 @@ from .buffer import ReplayBatch
 from .config import DDPGConfig
 from .features import chain_angles
 from .networks import Actor, Critic, ObsNormalizer
-from .noise import make_noise
+from .noise import HeldUniform, make_noise
 from .rng import get_rng_state, set_rng_state
 
 
@@ -95,6 +95,7 @@ class DDPG:
         noise_seed, rng_seed = np.random.SeedSequence(seed).spawn(2)
         self.noise = make_noise(cfg, self.act_dim, noise_seed)
         self.rng = np.random.default_rng(rng_seed)
+        self.held_uniform = HeldUniform(cfg.random_repeat, cfg.random_repeat_max) if cfg.random_repeat > 0 else None
         self.num_updates = 0
         self._last_actor_loss = float("nan")
 
@@ -133,7 +134,10 @@ class DDPG:
             eps = self.config.random_eps
             if eps > 0:
                 uniform = self.rng.random(n) < eps
-                action[uniform] = self.random_actions(int(uniform.sum()))
+                if self.held_uniform is not None:
+                    action = self.held_uniform.apply(action, uniform, self.random_actions, self.rng)
+                else:
+                    action[uniform] = self.random_actions(int(uniform.sum()))
         return np.clip(action, self.action_low, self.action_high).astype(np.float32)
 
     @torch.no_grad()
@@ -150,7 +154,10 @@ class DDPG:
             # Gaussian noise around a saturated action never tries the other side,
             # e.g. unfolding a joint that presses on its limit; uniform actions do.
             eps = self.config.random_eps
-            if eps > 0 and self.rng.random() < eps:
+            if eps > 0 and self.held_uniform is not None:
+                start = np.array([self.rng.random() < eps])
+                action = self.held_uniform.apply(action[None], start, self.random_actions, self.rng)[0]
+            elif eps > 0 and self.rng.random() < eps:
                 return self.random_action()
         return np.clip(action, self.action_low, self.action_high).astype(np.float32)
 
@@ -158,6 +165,8 @@ class DDPG:
         """Call at the start of every episode (matters for OU noise); `envs`: the rows of
         a batch whose episodes start (None: all)."""
         self.noise.reset(envs)
+        if self.held_uniform is not None:
+            self.held_uniform.end(envs)
 
     # --------------------------------------------------------------- learning
     def _to_tensors(self, batch: ReplayBatch) -> ReplayBatch:
@@ -316,6 +325,7 @@ class DDPG:
             "obs_norm": self.obs_norm.state_dict(),
             "noise": self.noise.state_dict(),
             "rng": get_rng_state(self.rng),
+            **({} if self.held_uniform is None else {"held_uniform": self.held_uniform.state_dict()}),
             "num_updates": self.num_updates,
             "last_actor_loss": self._last_actor_loss,
             "config": self.config.to_dict(),
@@ -336,5 +346,7 @@ class DDPG:
         self.obs_norm.load_state_dict(state["obs_norm"])
         self.noise.load_state_dict(state["noise"])
         set_rng_state(self.rng, state["rng"])
+        if self.held_uniform is not None and "held_uniform" in state:
+            self.held_uniform.load_state_dict(state["held_uniform"])
         self.num_updates = int(state["num_updates"])
         self._last_actor_loss = float(state.get("last_actor_loss", float("nan")))

@@ -123,6 +123,54 @@ class ZeroNoise(ActionNoise):
         return np.zeros((n, self.size))
 
 
+class HeldUniform:
+    """Uniform exploring actions held for several steps: temporally-extended epsilon-greedy
+    (Dabney, Ostrovski and Barreto, 2021). An env that starts a uniform action keeps it for a
+    duration drawn from a zeta distribution, P(k) proportional to k^-exponent, at most `max_steps`.
+
+    Why: a joint pressed on its stop unfolds only under many steps of the same push. Single
+    uniform steps among policy steps are undone by the policy's next steps, so the critic never
+    sees where unfolding leads. The draws use the caller's generator, so the agent's stream
+    (and a resume) decides them."""
+
+    def __init__(self, exponent: float, max_steps: int):
+        self.exponent, self.max_steps = float(exponent), int(max_steps)
+        self.left = np.zeros(0, dtype=np.int64)
+        self.action = np.zeros((0, 0), dtype=np.float32)
+
+    def apply(self, action: np.ndarray, start: np.ndarray, draw, rng: np.random.Generator) -> np.ndarray:
+        """`action` (n, act_dim) with the held rows replaced. `start`: the rows whose epsilon draw
+        asks for a uniform action (ignored where one is already held); `draw(k)`: k uniform actions."""
+        n = action.shape[0]
+        if self.left.shape[0] != n:
+            self.left = np.zeros(n, dtype=np.int64)
+            self.action = np.zeros(action.shape, dtype=np.float32)
+        held = self.left > 0
+        start = start & ~held
+        count = int(start.sum())
+        self.action[start] = draw(count)
+        self.left[start] = np.minimum(rng.zipf(self.exponent, count), self.max_steps)
+        use = held | start
+        action = action.copy()
+        action[use] = self.action[use]
+        self.left[use] -= 1
+        return action
+
+    def end(self, envs: np.ndarray | None = None) -> None:
+        """Episodes end in the rows `envs` (None: all): a held action does not outlive its episode."""
+        if envs is None:
+            self.left[:] = 0
+        elif self.left.shape[0]:
+            self.left[envs] = 0
+
+    def state_dict(self) -> dict:
+        return {"left": self.left.tolist(), "action": self.action.tolist()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.left = np.asarray(state["left"], dtype=np.int64)
+        self.action = np.asarray(state["action"], dtype=np.float32).reshape(self.left.shape[0], -1)
+
+
 def make_noise(config, size: int, seed=None) -> ActionNoise:
     if config.noise == "gaussian":
         return GaussianNoise(size, config.noise_sigma, seed=seed,

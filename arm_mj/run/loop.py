@@ -325,7 +325,6 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     update_credit = 0.0  # updates owed: updates_per_step per transition, paid in whole updates
     recent = collections.deque(maxlen=20)  # (return, success) of the last episodes, for the progress bar
     if state is not None:
-        agent.load_state_dict(state["agent"])
         buffer.load_state_dict(state["buffer"])
         evaluator.load_state_dict(state.get("evaluator", {}))
         step, episode, wall_before = state["step"], state["episode"], state["wall_time_s"]
@@ -347,6 +346,11 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     writer = SummaryWriter(str(out / "tb"), purge_step=step if state else None)
 
     collector = (VectorCollector if vector else Collector)(env, agent, buffer, seed=seed if seed_env_reset else None)
+    if state is not None:
+        # After the collector, whose first reset starts every env's exploration afresh: a vector
+        # run's checkpoint is taken mid-episode, and its OU noise and held uniform actions resume as
+        # they were.
+        agent.load_state_dict(state["agent"])
     if state is not None and vector:
         collector.load_state_dict(state["collector"])
     elif state is not None:
