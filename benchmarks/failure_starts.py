@@ -1,0 +1,124 @@
+"""Where held-out failures start: the evaluations of several runs of one arm, split by the
+pose each held-out episode starts from.
+
+    python -m benchmarks.failure_starts EVAL.json [EVAL.json ...] [--dls]
+
+Each EVAL.json is what `python -m arm_mj.evaluate --checkpoint RUN --episodes N --out EVAL.json`
+wrote, all for the same arm, mode and N. Episode i starts from the pose and goal that
+reset(seed=EVAL_SEED + i) draws, the same for every run, so a goal can be counted over runs.
+A start is "curled" when every limited joint is bent the same way: the arm lies wound up
+with its finger near the base, and must unwind before it can reach out. Printed: each run's
+failures on curled starts and on the rest, how many runs fail each goal, and the start
+reach (the finger's distance from the base) of the goals most runs fail beside that of
+the goals none fails. `--dls` adds the damped least-squares IK reference
+(benchmarks/n_links.py) through the same env, as one more row that learned nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from arm_mj.run.heldout import EVAL_SEED
+
+
+@dataclasses.dataclass
+class Starts:
+    reach: np.ndarray
+    """(N,) the finger's distance from the base at the start, metres"""
+    curled: np.ndarray
+    """(N,) every limited joint bent the same way at the start"""
+
+
+def held_out_starts(model: str, mode: str, goal_mode: str, episodes: int) -> Starts:
+    from arm_mj.env.gym_env import make_env
+
+    env = make_env(model, mode, goal_mode=goal_mode)
+    physics = env.unwrapped.physics
+    limited = np.isfinite(physics.arm.joint_ranges[:, 1])
+    reach, curled = [], []
+    try:
+        for i in range(episodes):
+            env.reset(seed=EVAL_SEED + i)
+            bends = np.sign(physics.joint_angles()[limited])
+            curled.append(bool(abs(bends.sum()) == limited.sum()))
+            reach.append(float(np.linalg.norm(physics.finger() - physics.base[:2])))
+    finally:
+        env.close()
+    return Starts(np.array(reach), np.array(curled))
+
+
+def read_failures(paths) -> tuple[dict, dict[str, np.ndarray]]:
+    """The shared (model, mode, goal_mode, episodes) of the evaluations and each one's failed episodes."""
+    failures, setting = {}, None
+    for path in paths:
+        report = json.loads(Path(path).read_text())
+        this = {k: report[k] for k in ("model", "mode", "goal_mode", "episodes")}
+        if setting is None:
+            setting = this
+        elif this != setting:
+            raise SystemExit(f"{path} evaluated {this}, but {paths[0]} evaluated {setting}: give evaluations of "
+                             "one arm, mode and goal count")
+        failures[Path(path).stem] = np.array([not e["success"] for e in report["episodes_detail"]])
+    return setting, failures
+
+
+def dls_failures(setting: dict) -> np.ndarray:
+    from arm_mj.env.gym_env import make_env
+    from arm_mj.run.heldout import evaluate
+    from benchmarks.n_links import dls_policy
+
+    env = make_env(setting["model"], setting["mode"], goal_mode=setting["goal_mode"])
+    try:
+        _, results = evaluate(env, dls_policy(env), setting["episodes"])
+    finally:
+        env.close()
+    return np.array([not r.success for r in results])
+
+
+def report(failures: dict[str, np.ndarray], starts: Starts) -> list[str]:
+    curled = starts.curled
+    lines = [f"| run | failures | on curled starts ({curled.sum()} of {curled.size}) | on the other starts "
+             f"({(~curled).sum()}) |", "|---|---:|---:|---:|"]
+    for name, failed in failures.items():
+        lines.append(f"| {name} | {failed.sum()} | {failed[curled].sum()} ({failed[curled].mean():.1%}) "
+                     f"| {failed[~curled].sum()} ({failed[~curled].mean():.1%}) |")
+    learned = {k: v for k, v in failures.items() if k != "DLS IK"}
+    count = np.sum(list(learned.values()), axis=0)
+    runs = len(learned)
+    lines.append("")
+    lines.append(f"goals failed by k of the {runs} runs: "
+                 + ", ".join(f"{k}: {(count == k).sum()}" for k in range(runs + 1)))
+    most = count * 2 >= runs
+    none = count == 0
+    if most.any() and none.any():
+        lines.append(f"start reach: {starts.reach[most].mean():.3f} m on the {most.sum()} goals half the runs or more "
+                     f"fail, {starts.reach[none].mean():.3f} m on the {none.sum()} goals none fails; curled starts "
+                     f"{curled[most].mean():.0%} and {curled[none].mean():.0%} of them ({curled.mean():.0%} of all)")
+    if "DLS IK" in failures:
+        dls = failures["DLS IK"]
+        lines.append(f"DLS IK fails {dls.sum()} goals: {(dls & most).sum()} of them among those half the runs or more "
+                     f"fail, {(dls & none).sum()} among those none fails")
+    return lines
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("evaluations", nargs="+", help="arm_mj.evaluate --out files, one arm, mode and goal count")
+    parser.add_argument("--dls", action="store_true", help="add the DLS IK reference's failures as a row")
+    args = parser.parse_args(argv)
+    setting, failures = read_failures(args.evaluations)
+    if args.dls:
+        failures["DLS IK"] = dls_failures(setting)
+    starts = held_out_starts(setting["model"], setting["mode"], setting["goal_mode"], setting["episodes"])
+    print(f"{setting['model']} {setting['mode']}, {setting['episodes']} held-out goals")
+    print("\n".join(report(failures, starts)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,55 @@
+"""benchmarks.failure_starts: held-out failures split by the pose each episode starts from."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from arm_mj.env.gym_env import make_env
+from arm_mj.env.kinematic import forward_kinematics
+from arm_mj.run.heldout import EVAL_SEED
+from benchmarks import failure_starts
+
+
+def _evaluation(path, failed, model="three_link", mode="kinematic"):
+    detail = [{"success": not f} for f in failed]
+    path.write_text(json.dumps({"model": model, "mode": mode, "goal_mode": "random", "episodes": len(failed),
+                                "episodes_detail": detail}))
+    return str(path)
+
+
+def test_the_starts_are_the_held_out_poses():
+    starts = failure_starts.held_out_starts("three_link", "kinematic", "random", 12)
+    env = make_env("three_link", "kinematic")
+    lengths = env.unwrapped.physics.arm.link_lengths
+    for i in range(12):
+        env.reset(seed=EVAL_SEED + i)
+        angles = env.unwrapped.physics.joint_angles()
+        assert starts.reach[i] == pytest.approx(np.linalg.norm(forward_kinematics(angles, lengths)[-1]), abs=1e-9)
+        assert starts.curled[i] == (angles[1] * angles[2] > 0)  # the two elbows bent the same way
+    env.close()
+    assert 0 < starts.curled.sum() < 12
+    # One limited joint is always "bent the same way".
+    assert failure_starts.held_out_starts("two_link", "kinematic", "random", 5).curled.all()
+
+
+def test_the_report_counts_failures_by_start_and_by_goal(tmp_path, capsys):
+    starts = failure_starts.held_out_starts("three_link", "kinematic", "random", 12)
+    on_curled = _evaluation(tmp_path / "a.json", starts.curled)
+    one_goal = _evaluation(tmp_path / "b.json", np.arange(12) == 0)
+    assert failure_starts.main([on_curled, one_goal]) == 0
+    out = capsys.readouterr().out
+    k = int(starts.curled.sum())
+    assert f"| a | {k} | {k} (100.0%) | 0 (0.0%) |" in out
+    # Goal 0 fails in b, and in a too if it starts curled.
+    per_goal = starts.curled.astype(int) + (np.arange(12) == 0)
+    expected = ", ".join(f"{n}: {(per_goal == n).sum()}" for n in range(3))
+    assert f"goals failed by k of the 2 runs: {expected}" in out
+
+
+def test_evaluations_of_different_arms_are_refused(tmp_path):
+    a = _evaluation(tmp_path / "a.json", [False] * 4)
+    b = _evaluation(tmp_path / "b.json", [False] * 4, model="four_link")
+    with pytest.raises(SystemExit, match="give evaluations of one arm, mode and goal count"):
+        failure_starts.main([a, b])
