@@ -213,7 +213,8 @@ def _check(cfg: DDPGConfig) -> None:
     if cfg.random_repeat != 0 and not cfg.random_repeat > 1:
         raise ValueError(f"random_repeat must be 0 (off) or a zeta exponent above 1, got {cfg.random_repeat!r}")
     if cfg.random_repeat > 0 and cfg.random_eps == 0:
-        raise ValueError("random_repeat holds the uniform actions random_eps starts: give random_eps above 0")
+        raise ValueError(f"random_repeat = {cfg.random_repeat} holds the uniform actions random_eps starts, and random_eps "
+                         "is 0: give random_eps above 0, or random_repeat 0 (--random-repeat 0) for no uniform actions")
     if cfg.her_fraction > 0 and cfg.n_step > 1:
         raise ValueError("her_fraction needs n_step = 1: a hindsight goal changes every reward an n-step return sums")
     if cfg.actor_lr_final is not None and not (math.isfinite(cfg.actor_lr_final) and cfg.actor_lr_final > 0):

@@ -229,9 +229,16 @@ def test_only_the_four_link_kinematic_and_torque_arms_train_toward_the_critic_s_
                         ("five_link", "torque"), (None, "torque")):
         assert default_agent_config(mode, model).search_candidates == 0, (model, mode)
     assert default_agent_config("torque", "four_link", search_candidates=0).search_candidates == 0  # the user's flag wins
-    # Everything else is the mode's defaults.
-    assert dataclasses.replace(default_agent_config("kinematic", "four_link"), search_candidates=0) \
+    # Everything else is the mode's defaults, but for the 4-link kinematic arm's held uniform actions.
+    assert default_agent_config("kinematic", "four_link").random_repeat == 2.0
+    assert default_agent_config("kinematic", "four_link", random_repeat=0.0).random_repeat == 0.0
+    for model, mode in (("four_link", "torque"), ("four_link", "position"), ("five_link", "kinematic"),
+                        ("three_link", "kinematic"), (None, "kinematic")):
+        assert default_agent_config(mode, model).random_repeat == 0.0, (model, mode)
+    assert dataclasses.replace(default_agent_config("kinematic", "four_link"), search_candidates=0, random_repeat=0.0) \
         == default_agent_config("kinematic")
+    assert dataclasses.replace(default_agent_config("torque", "four_link"), search_candidates=0) \
+        == default_agent_config("torque")
     from benchmarks.sweep import Cell
 
     assert Cell("four_link", "torque", 0).agent_config() == default_agent_config("torque", "four_link")  # n_links' cells
