@@ -81,11 +81,11 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # At 5 links one seed went opposite ways at 800k (kinematic 81.2 -> 84.4 %, torque 85.8 -> 82.8 %;
     # RESULTS, "5 links with the option"), so those arms keep their defaults.
     ("four_link", "torque"): {"search_candidates": 8},
-    # The kinematic arm's failures start mostly from curled poses, which unwind only under many steps
-    # of the same push; its uniform exploring steps (random_eps) are held for zeta(2)-distributed
+    # The kinematic arm's uniform exploring steps (random_eps) are held for zeta(2)-distributed
     # durations (random_repeat). Seeds 0-2 at the 600k plain budget: 90.2 / 91.8 / 91.2 % on 500 goals
     # against 87.2 / 90.4 / 88.8 % with the candidates alone (at 300k level: 88.4 / 87.4 / 88.8 against
-    # 89.0 / 89.8 / 87.4; RESULTS, "0.20.0").
+    # 89.0 / 89.8 / 87.4). The goals gained start from uncurled poses; curled starts fail as often as
+    # before (RESULTS, "0.20.0").
     ("four_link", "kinematic"): {"search_candidates": 8, "random_repeat": 2.0},
 }
 """DDPGConfig fields the plain command sets for one (arm, mode), over MODE_AGENT_DEFAULTS and under any the user gives"""
