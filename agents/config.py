@@ -48,7 +48,7 @@ class DDPGConfig:
     random_repeat: float = 0.0
     """exponent mu of the zeta distribution, P(k) ~ k^-mu, of how many steps each uniform exploring action
     is held (temporally-extended epsilon-greedy, Dabney et al., 2021; above 1; 0 = one step, HER's
-    random_eps): a joint on its stop unfolds only under many steps of the same push"""
+    random_eps). The 4-link kinematic arm's default: 91.1 % mean at 600k against 88.8 (RESULTS, "0.20.0")"""
     random_repeat_max: int = 20
     """the most steps a held uniform action lasts"""
     ou_theta: float = 0.15

@@ -128,9 +128,10 @@ class HeldUniform:
     (Dabney, Ostrovski and Barreto, 2021). An env that starts a uniform action keeps it for a
     duration drawn from a zeta distribution, P(k) proportional to k^-exponent, at most `max_steps`.
 
-    Why: a joint pressed on its stop unfolds only under many steps of the same push. Single
-    uniform steps among policy steps are undone by the policy's next steps, so the critic never
-    sees where unfolding leads. The draws use the caller's generator, so the agent's stream
+    Why it was tried: a joint pressed on its stop unfolds only under many steps of the same push,
+    and single uniform steps among policy steps are undone by the policy's next ones. On the 4-link
+    kinematic arm it gained at 600k, but on goals from uncurled starts, not from the wound-up ones
+    (benchmarks/RESULTS.md, "0.20.0"). The draws use the caller's generator, so the agent's stream
     (and a resume) decides them."""
 
     def __init__(self, exponent: float, max_steps: int):
@@ -168,7 +169,9 @@ class HeldUniform:
 
     def load_state_dict(self, state: dict) -> None:
         self.left = np.asarray(state["left"], dtype=np.int64)
-        self.action = np.asarray(state["action"], dtype=np.float32).reshape(self.left.shape[0], -1)
+        # Saved before the first exploring step (during learning_starts) there are no rows yet.
+        action = np.asarray(state["action"], dtype=np.float32)
+        self.action = action.reshape(self.left.shape[0], -1) if self.left.size else np.zeros((0, 0), np.float32)
 
 
 def make_noise(config, size: int, seed=None) -> ActionNoise:

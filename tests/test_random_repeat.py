@@ -96,6 +96,14 @@ def test_a_state_dict_resumes_the_held_actions_exactly():
     np.testing.assert_array_equal(_actions(resumed, 50), _actions(agent, 50))
 
 
+def test_a_state_dict_saved_before_the_first_exploring_step_loads():
+    # A checkpoint during learning_starts: the collector's uniform actions never touched the agent.
+    state = _agent(random_eps=0.3, random_repeat=1.5).state_dict()
+    resumed = _agent(random_eps=0.3, random_repeat=1.5)
+    resumed.load_state_dict(state)
+    assert resumed.act_batch(OBS, explore=True).shape == (6, 3)
+
+
 @pytest.mark.parametrize("fields,message", [
     ({"random_eps": 0.1, "random_repeat": 1.0}, "random_repeat must be 0 .off. or a zeta exponent above 1"),
     ({"random_eps": 0.1, "random_repeat": -2.0}, "random_repeat must be 0 .off. or a zeta exponent above 1"),
