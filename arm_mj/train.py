@@ -34,7 +34,8 @@ def _add_dataclass_options(parser: argparse.ArgumentParser, cls, title: str, ski
         flag = "--" + field.name.replace("_", "-")
         hint = hints[field.name]
         default = field.default
-        help_text = f"{helps.get(field.name, '')} (default: {default})"
+        # argparse %-formats help: a field documented with a percentage must not break --help.
+        help_text = f"{helps.get(field.name, '').replace('%', '%%')} (default: {default})"
         if hint is bool:
             group.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=help_text)
             continue
