@@ -52,11 +52,27 @@ def held_out_starts(model: str, mode: str, goal_mode: str, episodes: int) -> Sta
     return Starts(np.array(reach), np.array(curled))
 
 
+def read_evaluation(path) -> dict:
+    """One `arm_mj.evaluate --out` file, or an exit naming what is wrong with it."""
+    fix = "give files written by `python -m arm_mj.evaluate --checkpoint RUN --out FILE`"
+    try:
+        report = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise SystemExit(f"{path}: no such file; {fix}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise SystemExit(f"{path} is not a readable JSON file ({error}); {fix}") from None
+    needed = ("model", "mode", "goal_mode", "episodes", "episodes_detail")
+    missing = [k for k in needed if not isinstance(report, dict) or k not in report]
+    if missing:
+        raise SystemExit(f"{path} has no {', '.join(missing)}: it is not an evaluation with its episodes; {fix}")
+    return report
+
+
 def read_failures(paths) -> tuple[dict, dict[str, np.ndarray]]:
     """The shared (model, mode, goal_mode, episodes) of the evaluations and each one's failed episodes."""
     failures, setting = {}, None
     for path in paths:
-        report = json.loads(Path(path).read_text())
+        report = read_evaluation(path)
         this = {k: report[k] for k in ("model", "mode", "goal_mode", "episodes")}
         if setting is None:
             setting = this

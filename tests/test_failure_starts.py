@@ -53,3 +53,19 @@ def test_evaluations_of_different_arms_are_refused(tmp_path):
     b = _evaluation(tmp_path / "b.json", [False] * 4, model="four_link")
     with pytest.raises(SystemExit, match="give evaluations of one arm, mode and goal count"):
         failure_starts.main([a, b])
+
+
+@pytest.mark.parametrize("content, message", [
+    (None, "no such file"),
+    ("{not json", "is not a readable JSON file"),
+    (json.dumps({"model": "three_link", "mode": "kinematic", "goal_mode": "random", "episodes": 4}),
+     "has no episodes_detail"),
+    (json.dumps([1, 2]), "has no model, mode"),
+])
+def test_a_file_that_is_not_an_evaluation_gets_an_exit_naming_it(tmp_path, content, message):
+    path = tmp_path / "eval.json"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(SystemExit, match=message) as raised:
+        failure_starts.main([str(path)])
+    assert "arm_mj.evaluate --checkpoint RUN --out FILE" in str(raised.value)

@@ -91,11 +91,17 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
 """DDPGConfig fields the plain command sets for one (arm, mode), over MODE_AGENT_DEFAULTS and under any the user gives"""
 
 
+def arm_name(model: str) -> str:
+    """The name an arm's defaults are looked up by: a bundled name as given, a model file by its
+    file name without the suffix (so a copy of four_link.xml gets the 4-link defaults)."""
+    return Path(model).stem
+
+
 def default_agent_config(mode: str, model: str | None = None, **overrides) -> DDPGConfig:
     """The agent config the plain command uses for `mode` and the arm `model` (a bundled name or a
     model file, read by its name as DEFAULT_STEPS is; None: no arm's own defaults), with
     `overrides` on top."""
-    arm = Path(model).stem if model is not None else None
+    arm = arm_name(model) if model is not None else None
     return DDPGConfig(**{**AGENT_DEFAULTS, **MODE_AGENT_DEFAULTS.get(mode, {}),
                          **ARM_AGENT_DEFAULTS.get((arm, mode), {}), **overrides})
 
@@ -168,7 +174,7 @@ class TrainConfig:
         model = self.model
         if Path(model).expanduser().is_file():
             model = str(resolve_model_path(model))
-        arm = Path(model).stem
+        arm = arm_name(model)
         steps = self.total_steps if self.total_steps is not None else DEFAULT_STEPS.get((arm, self.mode), 200_000)
         return dataclasses.replace(
             self,
