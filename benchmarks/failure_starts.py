@@ -96,13 +96,18 @@ def dls_failures(setting: dict) -> np.ndarray:
     return np.array([not r.success for r in results])
 
 
+def _count_and_share(failed: np.ndarray) -> str:
+    # A 2-link arm has one limited joint, so every start counts as curled and the other group is empty.
+    return f"{failed.sum()} ({failed.mean():.1%})" if failed.size else "0 (no such start)"
+
+
 def report(failures: dict[str, np.ndarray], starts: Starts) -> list[str]:
     curled = starts.curled
     lines = [f"| run | failures | on curled starts ({curled.sum()} of {curled.size}) | on the other starts "
              f"({(~curled).sum()}) |", "|---|---:|---:|---:|"]
     for name, failed in failures.items():
-        lines.append(f"| {name} | {failed.sum()} | {failed[curled].sum()} ({failed[curled].mean():.1%}) "
-                     f"| {failed[~curled].sum()} ({failed[~curled].mean():.1%}) |")
+        lines.append(f"| {name} | {failed.sum()} | {_count_and_share(failed[curled])} "
+                     f"| {_count_and_share(failed[~curled])} |")
     learned = {k: v for k, v in failures.items() if k != "DLS IK"}
     count = np.sum(list(learned.values()), axis=0)
     runs = len(learned)

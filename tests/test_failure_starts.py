@@ -69,3 +69,11 @@ def test_a_file_that_is_not_an_evaluation_gets_an_exit_naming_it(tmp_path, conte
     with pytest.raises(SystemExit, match=message) as raised:
         failure_starts.main([str(path)])
     assert "arm_mj.evaluate --checkpoint RUN --out FILE" in str(raised.value)
+
+
+def test_an_arm_whose_every_start_is_curled_reports_no_share_for_the_others(tmp_path, capsys):
+    path = _evaluation(tmp_path / "two.json", [True, False, False, False, True], model="two_link")
+    assert failure_starts.main([path]) == 0
+    out = capsys.readouterr().out
+    assert "| two | 2 | 2 (40.0%) | 0 (no such start) |" in out
+    assert "nan" not in out
