@@ -169,9 +169,9 @@ class HeldUniform:
 
     def load_state_dict(self, state: dict) -> None:
         self.left = np.asarray(state["left"], dtype=np.int64)
-        # Saved before the first exploring step (during learning_starts) there are no rows yet.
-        action = np.asarray(state["action"], dtype=np.float32)
-        self.action = action.reshape(self.left.shape[0], -1) if self.left.size else np.zeros((0, 0), np.float32)
+        # Saved before the first exploring step there are no rows, and [] comes back 1-D: harmless,
+        # because `apply` sizes both arrays afresh whenever the number of envs differs from left's.
+        self.action = np.asarray(state["action"], dtype=np.float32)
 
 
 def make_noise(config, size: int, seed=None) -> ActionNoise:
