@@ -142,6 +142,42 @@ def test_a_resume_in_another_precision_says_its_curve_leaves_the_uninterrupted_o
     assert same.returncode == 0 and "resumes them in" not in same.stderr
 
 
+def test_the_summary_and_checkpoint_say_which_machine_computed_the_run(smoke_run):
+    import mujoco
+
+    from arm_mj.run.machine import cpu_model
+
+    out, _ = smoke_run
+    recorded = json.loads((out / "summary.json").read_text())["machine"]
+    assert recorded == {"device": "cpu", "cpu": cpu_model(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+                        "torch": torch.__version__, "numpy": __import__("numpy").__version__,
+                        "mujoco": mujoco.__version__,
+                        **{k.lower(): os.environ[k] for k in ("MKL_CBWR", "MKL_ENABLE_INSTRUCTIONS") if os.environ.get(k)}}
+    assert recorded["cpu"]  # a name, not an empty string
+    assert torch.load(out / "checkpoint.pt", weights_only=True)["machine"] == recorded
+
+
+def test_a_resume_on_another_machine_says_its_curve_can_leave_the_uninterrupted_one(smoke_run, tmp_path):
+    import shutil
+
+    run = tmp_path / "moved"
+    shutil.copytree(smoke_run[0], run)
+    state = torch.load(run / "checkpoint.pt", weights_only=True)
+    here = dict(state["machine"])
+    state["machine"] = {**here, "cpu": "Some Other CPU", "cpu_capability": "AVX2" if here["cpu_capability"] != "AVX2" else "AVX512"}
+    checkpoint.save(state, run / "checkpoint.pt")
+    result = _train(["--resume", str(run), "--total-steps", "300", "--no-progress"], timeout=300)
+    assert result.returncode == 0, result.stderr
+    note = next(line for line in result.stderr.splitlines() if "another machine" in line)
+    assert f"cpu Some Other CPU -> {here['cpu']}" in note and "cpu_capability" in note
+    assert "torch" not in note.split("(")[1].split(")")[0]  # only the fields that differ are named
+    assert "from step 200" in note
+    # The run now records where it went on, so resuming it here again says nothing.
+    assert torch.load(run / "checkpoint.pt", weights_only=True)["machine"] == here
+    same = _train(["--resume", str(run), "--total-steps", "400", "--no-progress"], timeout=300)
+    assert same.returncode == 0 and "another machine" not in same.stderr
+
+
 def test_resume_refuses_to_change_what_defines_the_run(smoke_run):
     out, _ = smoke_run
     before = (out / "checkpoint.pt").read_bytes()

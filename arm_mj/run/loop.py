@@ -26,7 +26,7 @@ from agents.buffer import ReplayBatch
 from agents.ddpg import precision_name
 from agents.rng import get_rng_state, set_rng_state
 from agents.threads import ThreadTuner
-from arm_mj.run import checkpoint
+from arm_mj.run import checkpoint, machine
 from arm_mj.run.policy import GreedyPolicy
 from arm_mj.run.rundir import RunLock, check_fresh
 
@@ -81,6 +81,8 @@ class RunResult:
     """updates run on each torch thread count, this call's (a resume's own); empty when no tuner picked them"""
     bf16: bool = False
     """whether this call's updates ran under bf16 autocast (the config's choice, or the device's where it is None)"""
+    machine: dict = dataclasses.field(default_factory=dict)
+    """where this call computed (arm_mj.run.machine.describe): device, CPU or GPU, library versions"""
 
 
 class Collector:
@@ -318,6 +320,7 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     act_space = env.single_action_space if vector else env.action_space
     obs_dim = obs_space.shape[0]
     agent = DDPG(obs_dim, act_space.low, act_space.high, agent_cfg, device=device, seed=seed)
+    here = machine.describe(agent.device)
     capacity = buffer_capacity or agent_cfg.buffer_size
     buffer = ReplayBuffer(capacity, obs_dim, act_space.shape[0], seed=seed + 1, stride=env.num_envs if vector else 1)
 
@@ -341,6 +344,13 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
                   f"units), so from step {step:,} its curve differs from an uninterrupted run's; a fresh run "
                   f"with the agent's bf16 set (the train CLI's --bf16 / --no-bf16) keeps one precision",
                   file=sys.stderr)
+        moved = machine.differences(state.get("machine"), here)
+        if moved:
+            trained_on = state["machine"]
+            # Only a note: success rates carry over between machines, the exact curve does not.
+            print(f"note: {out} trained on another machine ({', '.join(f'{k} {trained_on.get(k)} -> {here.get(k)}' for k in moved)}), "
+                  f"whose kernels may round differently, so from step {step:,} its curve can differ from an "
+                  f"uninterrupted run's there (arm_mj/run/machine.py)", file=sys.stderr)
     episodes_csv = CsvLog(out / "episodes.csv", EPISODE_FIELDS, step if state else None)
     eval_csv = CsvLog(out / "eval.csv", ("step", *evaluator.fields, "wall_time_s"), step if state else None)
     writer = SummaryWriter(str(out / "tb"), purge_step=step if state else None)
@@ -387,6 +397,7 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
                 "obs_dim": obs_dim,
                 "act_dim": act_space.shape[0],
                 "bf16": agent.bf16,
+                "machine": here,
             },
             out / "checkpoint.pt",
         )
@@ -468,4 +479,4 @@ def _train_locked(make_env, agent_cfg, evaluator, out, schedule, *, seed, seed_e
     env.close()
     evaluator.close()
     return RunResult(step, episode, eval_csv.rows, wall(), learning_time, eval_time,
-                     dict(thread_tuner.updates_on) if thread_tuner is not None else {}, agent.bf16)
+                     dict(thread_tuner.updates_on) if thread_tuner is not None else {}, agent.bf16, here)

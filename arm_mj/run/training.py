@@ -117,6 +117,7 @@ def summarize_run(cfg: TrainConfig, agent_cfg: DDPGConfig, result: RunResult) ->
         "steps_to_80pct_success": first_80,
         "update_threads": {str(k): v for k, v in result.update_threads.items()},
         "bf16": result.bf16,
+        "machine": result.machine,
         "checkpoint": str(Path(cfg.out) / "checkpoint.pt"),
         "config": {"train": dataclasses.asdict(cfg), "agent": agent_cfg.to_dict()},
     }
