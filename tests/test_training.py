@@ -144,13 +144,14 @@ def test_a_resume_in_another_precision_says_its_curve_leaves_the_uninterrupted_o
 
 def test_the_summary_and_checkpoint_say_which_machine_computed_the_run(smoke_run):
     import mujoco
+    import numpy as np
 
     from arm_mj.run.machine import cpu_model
 
     out, _ = smoke_run
     recorded = json.loads((out / "summary.json").read_text())["machine"]
     assert recorded == {"device": "cpu", "cpu": cpu_model(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-                        "torch": torch.__version__, "numpy": __import__("numpy").__version__,
+                        "torch": torch.__version__, "numpy": np.__version__,
                         "mujoco": mujoco.__version__,
                         **{k.lower(): os.environ[k] for k in ("MKL_CBWR", "MKL_ENABLE_INSTRUCTIONS") if os.environ.get(k)}}
     assert recorded["cpu"]  # a name, not an empty string
