@@ -4,16 +4,20 @@ On this project's 2-core machine two torch threads ran the default update 1.3x a
 one when the machine was otherwise idle, and the plain command at a fifth to a sixth of one
 thread's speed when another process kept one core busy: OpenMP waits on a thread the
 scheduler has taken away (benchmarks/RESULTS.md, "0.15.0"). Neither count is
-right for both cases, and a user's machine can change between them mid-run. A DDPG update
-gives the same numbers on any thread count (tested), so the count can change at any update
-without changing what is learned; this picks it by measurement.
+right for both cases, and a user's machine can change between them mid-run. Where a DDPG
+update gives the same numbers on any thread count, the count can change at any update without
+changing what is learned, and this picks it by measurement. That holds where the matrix
+products do: on the AMD EPYC and the AMX Xeon this project trained on, not on an AVX-512 Xeon,
+whose MKL splits a weight gradient's batch sum between threads unless told to keep results
+independent of the count (MKL_CBWR=AUTO,STRICT, which changes its one-thread numbers too:
+benchmarks/RESULTS.md, "0.22.0"). `counts_agree` tells the two apart before a run tunes.
 """
 from __future__ import annotations
 
 import collections
 import statistics
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
 
 class ThreadTuner:
@@ -107,3 +111,30 @@ class ThreadTuner:
             self._reference = current
             self._period = min(2 * self._period, self.max_period)
         self._set_threads(self.current)
+
+
+def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]]) -> bool:
+    """Whether this process's matrix products give the same bits on one thread and on
+    `max_threads`, for every layer of the networks whose widths `chains` lists (input, hidden
+    ..., output) at `batch` rows: the forward product, the input gradient and the weight
+    gradient, whose sum over the batch is what a BLAS may split between threads. A few
+    milliseconds; the caller's thread count is restored."""
+    import torch
+
+    before = torch.get_num_threads()
+    gen = torch.Generator().manual_seed(0)
+    products = []
+    for widths in chains:
+        for fan_in, fan_out in zip(widths[:-1], widths[1:]):
+            x = torch.randn(batch, fan_in, generator=gen)
+            w = torch.randn(fan_out, fan_in, generator=gen)
+            b = torch.randn(fan_out, generator=gen)
+            g = torch.randn(batch, fan_out, generator=gen)
+            products.append(lambda x=x, w=w, b=b, g=g: (torch.addmm(b, x, w.t()), g @ w, g.t() @ x))
+    try:
+        torch.set_num_threads(1)
+        one = [f() for f in products]
+        torch.set_num_threads(max_threads)
+        return all(torch.equal(a, b) for want, f in zip(one, products) for a, b in zip(want, f()))
+    finally:
+        torch.set_num_threads(before)

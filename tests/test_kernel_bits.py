@@ -7,9 +7,10 @@ from benchmarks import kernel_bits
 def test_the_digests_are_the_same_twice_on_one_machine_and_name_the_update():
     first, second = kernel_bits.digests(), kernel_bits.digests()
     assert first == second
-    capability, actor, tanh = first
+    capability, actor, tanh, agree = first
     assert capability and re.fullmatch(r"[0-9a-f]{16}", actor) and re.fullmatch(r"[0-9a-f]{16}", tanh)
     assert actor != tanh
+    assert agree in ("yes", "no")
 
 
 def test_the_actor_digest_is_of_the_trained_weights(monkeypatch):

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from agents import DDPG, DDPGConfig, fused
-from agents.threads import ThreadTuner
+from agents.threads import ThreadTuner, counts_agree
 
 
 class FakeMachine:
@@ -79,43 +79,98 @@ def test_a_single_thread_budget_is_left_alone():
         ThreadTuner(0, set_threads=machine.set_threads)
 
 
-def test_the_update_gives_the_same_numbers_on_one_and_two_threads_and_on_a_changing_count():
-    """What makes it safe to change the count mid-run: the state after some updates is bit for bit the same."""
-    obs_dim, act_dim, batch = 13, 3, 4096
+OBS_DIM, ACT_DIM, BATCH = 13, 3, 4096
+CHAINS = ((OBS_DIM, 512, 64, ACT_DIM), (OBS_DIM + ACT_DIM, 512, 64, 1))
+
+
+def _updates_agree_across_counts() -> bool:
+    """Whether six default updates leave the same state (and losses) on one thread, on two, and on a changing count."""
     rng = np.random.default_rng(0)
     batches = []
     for _ in range(6):
         from agents import ReplayBatch
 
-        batches.append(ReplayBatch(rng.normal(size=(batch, obs_dim)).astype(np.float32),
-                                   rng.uniform(-1, 1, (batch, act_dim)).astype(np.float32),
-                                   rng.normal(size=batch).astype(np.float32),
-                                   rng.normal(size=(batch, obs_dim)).astype(np.float32),
-                                   rng.random(batch) < 0.02, rng.random(batch) < 0.02))
+        batches.append(ReplayBatch(rng.normal(size=(BATCH, OBS_DIM)).astype(np.float32),
+                                   rng.uniform(-1, 1, (BATCH, ACT_DIM)).astype(np.float32),
+                                   rng.normal(size=BATCH).astype(np.float32),
+                                   rng.normal(size=(BATCH, OBS_DIM)).astype(np.float32),
+                                   rng.random(BATCH) < 0.02, rng.random(BATCH) < 0.02))
     before = torch.get_num_threads()
 
     def train(counts):
-        agent = DDPG(obs_dim, -np.ones(act_dim), np.ones(act_dim), DDPGConfig(), device="cpu", seed=3)
+        agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), DDPGConfig(), device="cpu", seed=3)
         losses = []
         for b, n in zip(batches, counts):
             torch.set_num_threads(n)
             losses.append(agent.update(b))
         return agent.state_dict(), losses
 
+    def same(one, other):
+        nets = all(torch.equal(other[net][key], value)
+                   for net in ("actor", "critic", "actor_target", "critic_target", "obs_norm")
+                   for key, value in one[net].items())
+        optims = all(torch.equal(other[optim]["state"][slot][key], value)
+                     for optim in ("actor_optim", "critic_optim")
+                     for slot, state in one[optim]["state"].items() for key, value in state.items())
+        return nets and optims
+
     try:
         one, one_losses = train([1] * 6)
-        for counts in ([2] * 6, [2, 1, 2, 2, 1, 1]):
-            other, other_losses = train(counts)
-            assert other_losses == one_losses
-            for net in ("actor", "critic", "actor_target", "critic_target", "obs_norm"):
-                for key, value in one[net].items():
-                    assert torch.equal(other[net][key], value), f"{counts}: {net}.{key} differs"
-            for optim in ("actor_optim", "critic_optim"):
-                for slot, state in one[optim]["state"].items():
-                    for key, value in state.items():
-                        assert torch.equal(other[optim]["state"][slot][key], value), f"{optim} {slot}.{key}"
+        results = [train(counts) for counts in ([2] * 6, [2, 1, 2, 2, 1, 1])]
     finally:
         torch.set_num_threads(before)
+    return all(losses == one_losses and same(one, state) for state, losses in results)
+
+
+def test_the_probe_of_the_matrix_products_says_whether_the_update_gives_the_same_numbers_on_any_count():
+    """What makes it safe to change the count mid-run: where the probe says so, the state after
+    some updates is bit for bit the same on one thread, two and a changing count; where it says
+    not (an AVX-512 Xeon's MKL), the update does differ, and the run does not tune."""
+    assert counts_agree(2, BATCH, CHAINS) == _updates_agree_across_counts()
+
+
+_STRICT_CHILD = """
+import sys
+sys.path[:0] = [{root!r}, {tests!r}]
+from agents.threads import counts_agree
+import test_threads as t
+print(counts_agree(2, t.BATCH, t.CHAINS), t._updates_agree_across_counts())
+"""
+
+
+@pytest.mark.skipif(not torch.backends.mkl.is_available(), reason="torch has no MKL here")
+def test_with_mkl_told_to_keep_results_independent_of_the_count_any_count_learns_the_same(tmp_path):
+    """The fix the run's note names: MKL_CBWR=AUTO,STRICT, set before the process's first product."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tests = Path(__file__).parent
+    out = subprocess.run([sys.executable, "-c", _STRICT_CHILD.format(root=str(tests.parent), tests=str(tests))],
+                         env={**os.environ, "MKL_CBWR": "AUTO,STRICT"}, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "True"]
+
+
+def test_where_the_counts_disagree_the_run_stays_on_one_thread_and_says_why(tmp_path, monkeypatch, capsys):
+    from arm_mj.run import training
+    from arm_mj.run.config import TrainConfig, default_agent_config
+
+    probed = []
+    monkeypatch.setattr(training, "counts_agree", lambda threads, batch, chains: probed.append((threads, batch, chains)) or False)
+    agent_cfg = default_agent_config("kinematic", batch_size=512, learning_starts=320)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        summary = training.train(TrainConfig(total_steps=640, eval_every=640, eval_episodes=2, threads=0,
+                                             out=str(tmp_path / "run")), agent_cfg, progress=False)
+        assert torch.get_num_threads() == 2  # given back as the caller had it
+    finally:
+        torch.set_num_threads(before)
+    # The 2-link kinematic arm: 9 observations, 2 actions; the networks' widths as configured.
+    assert probed == [(2, 512, ((9, 512, 64, 2), (11, 512, 64, 1)))]
+    assert summary["update_threads"] == {}
+    assert "round differently on 1 and 2 threads" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(not fused.AVAILABLE, reason="no oneDNN bf16 linear on this CPU")

@@ -137,7 +137,8 @@ class TrainConfig:
     threads: int = 0
     """torch CPU threads of the learner's updates; 0: picked while training by timing them, one or
     torch's thread count (OMP_NUM_THREADS or the cores): all the cores are faster on an idle machine,
-    one when another process is busy beside it (agents/threads.py); any count learns the same"""
+    one when another process is busy beside it (agents/threads.py); only where the CPU's matrix
+    products agree on both counts (else one thread), so the count learns the same"""
     video: bool = False
     """write a short evaluation clip at each evaluation (needs off-screen OpenGL)"""
 

@@ -274,7 +274,8 @@ def train_agent(
     (train_time_s: the run's time so far, evaluations excluded); a true return
     ends the run there.
     `thread_tuner` times the updates and picks torch's thread count for them (None: leave
-    it as it is); any count gives the same numbers.
+    it as it is); the caller gives one only where any count gives the same numbers
+    (agents.threads.counts_agree).
     `relabel(obs, next_obs, achieved) -> (obs, next_obs, rewards)`: the task's hindsight goals, which
     `agent_cfg.her_fraction` needs (arm_mj.env.task.ArmTask.relabel).
     `seed_env_reset`: the training env's first reset is reset(seed=seed); False

@@ -5,12 +5,13 @@ and its held-out evaluation, then summary.json and the plots.
 from __future__ import annotations
 
 import dataclasses
+import sys
 import functools
 from pathlib import Path
 
 from agents import DDPGConfig
 from agents.ddpg import resolve_device
-from agents.threads import ThreadTuner
+from agents.threads import ThreadTuner, counts_agree
 from arm_mj.env.gym_env import make_env, make_vector_env
 from arm_mj.env.models import load_arm
 from arm_mj.run import checkpoint, plots
@@ -59,6 +60,25 @@ def resume_config(run_dir: str | Path, changes: dict) -> tuple[TrainConfig, DDPG
     return dataclasses.replace(saved, **allowed), DDPGConfig.from_dict(state["agent"]["config"])
 
 
+def _thread_tuner(agent_cfg: DDPGConfig, env) -> ThreadTuner | None:
+    """The tuner of a CPU run's thread count, or None where the count would change what is
+    learned: the run then stays on one thread, whose curve is the one any one-thread run of the
+    seed gives (agents/threads.py)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    chains = ((obs_dim, *agent_cfg.actor_hidden, act_dim), (obs_dim + act_dim, *agent_cfg.critic_hidden, 1))
+    if threads > 1 and not counts_agree(threads, agent_cfg.batch_size, chains):
+        torch.set_num_threads(1)
+        print(f"note: this CPU's matrix products round differently on 1 and {threads} threads, so the "
+              f"learner stays on one thread to keep the seed's curve; MKL_CBWR=AUTO,STRICT (set before "
+              f"the process starts) makes them agree on another curve, or --threads N fixes a count "
+              f"(agents/threads.py)", file=sys.stderr)
+        return None
+    return ThreadTuner(threads)
+
+
 def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progress: bool = True) -> dict:
     """Train, evaluate and checkpoint into cfg.out; returns the summary also written to summary.json."""
     cfg = cfg.resolved()
@@ -71,11 +91,11 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
     tuner = None
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    elif resolve_device(cfg.device).type == "cpu":
-        tuner = ThreadTuner(torch.get_num_threads())
     arm = load_arm(cfg.model, cfg.mode)
     make_single_env = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
     eval_env = make_single_env()
+    if not cfg.threads and resolve_device(cfg.device).type == "cpu":
+        tuner = _thread_tuner(agent_cfg, eval_env)
     if cfg.num_envs == 1:
         env_factory = make_single_env
     else:
