@@ -113,6 +113,12 @@ class ThreadTuner:
         self._set_threads(self.current)
 
 
+def layer_widths(cfg, obs_dim: int, act_dim: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The widths (input, hidden ..., output) of the actor and the critic of a DDPGConfig `cfg`,
+    as counts_agree takes them."""
+    return (obs_dim, *cfg.actor_hidden, act_dim), (obs_dim + act_dim, *cfg.critic_hidden, 1)
+
+
 def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]]) -> bool:
     """Whether this process's matrix products give the same bits on one thread and on
     `max_threads`, for every layer of the networks whose widths `chains` lists (input, hidden

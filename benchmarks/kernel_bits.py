@@ -8,8 +8,9 @@ with the machine's own kernels and once under each setting that picks others: to
 kernels held to AVX2 (ATEN_CPU_CAPABILITY=avx2), MKL's (MKL_ENABLE_INSTRUCTIONS=AVX2), both,
 and MKL told to give results independent of the thread count (MKL_CBWR=AUTO,STRICT). Each row
 also says whether the networks' matrix products agree on one thread and on two
-(agents.threads.counts_agree), which decides whether a run may change its count. Two machines whose digests agree train the same curve from the same seed; RESULTS.md quotes the
-digests of the machines its figures came from. Each setting runs in its own process, since
+(agents.threads.counts_agree), which decides whether a run may change its count. Two machines
+whose digests agree train the same curve from the same seed; RESULTS.md quotes the digests of
+the machines its figures came from. Each setting runs in its own process, since
 both libraries read them once, at load.
 """
 from __future__ import annotations
@@ -38,7 +39,7 @@ def digests() -> tuple[str, str, str, str]:
     import torch
 
     from agents import DDPG, DDPGConfig, ReplayBuffer
-    from agents.threads import counts_agree
+    from agents.threads import counts_agree, layer_widths
 
     torch.set_num_threads(1)
     obs_dim, act_dim, rows = 13, 2, 10_000
@@ -53,7 +54,7 @@ def digests() -> tuple[str, str, str, str]:
         agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
     actor = hashlib.sha256(b"".join(t.numpy().tobytes() for t in agent.actor.state_dict().values())).hexdigest()
     tanh = hashlib.sha256(torch.tanh(torch.linspace(-3, 3, 100_001)).numpy().tobytes()).hexdigest()
-    agree = counts_agree(2, cfg.batch_size, ((obs_dim, *cfg.actor_hidden, act_dim), (obs_dim + act_dim, *cfg.critic_hidden, 1)))
+    agree = counts_agree(2, cfg.batch_size, layer_widths(cfg, obs_dim, act_dim))
     return str(torch.backends.cpu.get_cpu_capability()), actor[:16], tanh[:16], "yes" if agree else "no"
 
 

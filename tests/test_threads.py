@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from agents import DDPG, DDPGConfig, fused
-from agents.threads import ThreadTuner, counts_agree
+from agents.threads import ThreadTuner, counts_agree, layer_widths
 
 
 class FakeMachine:
@@ -80,7 +80,7 @@ def test_a_single_thread_budget_is_left_alone():
 
 
 OBS_DIM, ACT_DIM, BATCH = 13, 3, 4096
-CHAINS = ((OBS_DIM, 512, 64, ACT_DIM), (OBS_DIM + ACT_DIM, 512, 64, 1))
+CHAINS = ((OBS_DIM, 512, 64, ACT_DIM), (OBS_DIM + ACT_DIM, 512, 64, 1))  # DDPGConfig()'s networks, written out
 
 
 def _updates_agree_across_counts() -> bool:
@@ -225,3 +225,13 @@ def test_a_run_whose_tuner_switches_threads_every_few_updates_trains_the_same_ru
     b = torch.load(tmp_path / "t1" / "checkpoint.pt", weights_only=True)["agent"]
     for net in ("actor", "critic"):
         assert all(torch.equal(a[net][k], b[net][k]) for k in a[net])
+
+
+def test_the_probed_widths_are_the_agents_own_layers():
+    agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), DDPGConfig(), device="cpu", seed=0)
+
+    def widths(net):
+        linears = [m for m in net.modules() if isinstance(m, torch.nn.Linear)]
+        return (linears[0].in_features, *(m.out_features for m in linears))
+
+    assert layer_widths(DDPGConfig(), OBS_DIM, ACT_DIM) == (widths(agent.actor), widths(agent.critic)) == CHAINS

@@ -5,13 +5,13 @@ and its held-out evaluation, then summary.json and the plots.
 from __future__ import annotations
 
 import dataclasses
-import sys
 import functools
+import sys
 from pathlib import Path
 
 from agents import DDPGConfig
 from agents.ddpg import resolve_device
-from agents.threads import ThreadTuner, counts_agree
+from agents.threads import ThreadTuner, counts_agree, layer_widths
 from arm_mj.env.gym_env import make_env, make_vector_env
 from arm_mj.env.models import load_arm
 from arm_mj.run import checkpoint, plots
@@ -67,8 +67,7 @@ def _thread_tuner(agent_cfg: DDPGConfig, env) -> ThreadTuner | None:
     import torch
 
     threads = torch.get_num_threads()
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    chains = ((obs_dim, *agent_cfg.actor_hidden, act_dim), (obs_dim + act_dim, *agent_cfg.critic_hidden, 1))
+    chains = layer_widths(agent_cfg, env.observation_space.shape[0], env.action_space.shape[0])
     if threads > 1 and not counts_agree(threads, agent_cfg.batch_size, chains):
         torch.set_num_threads(1)
         print(f"note: this CPU's matrix products round differently on 1 and {threads} threads, so the "
