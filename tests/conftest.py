@@ -11,6 +11,12 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 import itertools  # noqa: E402
 
 import pytest  # noqa: E402
+import torch  # noqa: E402
+
+# The tests' networks are tiny: a second thread gains them nothing, and torch's default of one per
+# core runs several times slower when anything else is busy on the machine (a CI neighbour, a
+# training run). A test about thread counts sets its own and restores this one.
+torch.set_num_threads(1)
 
 ARM_MODES = list(itertools.product(("two_link", "three_link"), ("kinematic", "position", "torque")))
 

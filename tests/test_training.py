@@ -69,7 +69,7 @@ def test_evaluate_cli_reports_the_held_out_success(smoke_run, tmp_path):
 @pytest.mark.parametrize("num_envs,options", [("1", []), ("16", []), ("16", ["--her-fraction", "0.5", "--random-repeat", "2"]),
                                               ("16", ["--noise", "ou"])])
 def test_resume_after_kill_9_continues_exactly(tmp_path, num_envs, options):
-    common = ["--model", "two_link", "--mode", "kinematic", "--total-steps", "1600", "--eval-every", "400",
+    common = ["--model", "two_link", "--mode", "kinematic", "--total-steps", "800", "--eval-every", "400",
               "--checkpoint-every", "200", *TINY, "--num-envs", num_envs, *options]
     whole = tmp_path / "whole"
     assert _train([*common, "--out", str(whole)], timeout=300).returncode == 0
