@@ -255,25 +255,28 @@ def test_every_mode_decays_the_actor_rate_and_only_the_kinematic_one_adds_unifor
     assert default_agent_config("torque", actor_lr_final=None).actor_lr_final is None  # the user can switch it off
 
 
-def test_only_the_four_link_kinematic_and_torque_arms_train_toward_the_critic_s_candidates():
+def test_only_the_four_link_arms_and_the_five_link_kinematic_arm_train_toward_the_critic_s_candidates():
     import dataclasses
 
     from arm_mj.run.config import default_agent_config
 
-    for model, mode in (("four_link", "kinematic"), ("four_link", "torque"), ("some/dir/four_link.xml", "torque")):
+    for model, mode in (("four_link", "kinematic"), ("four_link", "torque"), ("some/dir/four_link.xml", "torque"),
+                        ("five_link", "kinematic"), ("my/five_link.xml", "kinematic")):
         assert default_agent_config(mode, model).search_candidates == 8, (model, mode)
     for model, mode in (("four_link", "position"), ("three_link", "torque"), ("two_link", "kinematic"),
-                        ("five_link", "torque"), (None, "torque")):
+                        ("five_link", "torque"), ("five_link", "position"), ("six_link", "kinematic"),
+                        (None, "torque")):
         assert default_agent_config(mode, model).search_candidates == 0, (model, mode)
     assert default_agent_config("torque", "four_link", search_candidates=0).search_candidates == 0  # the user's flag wins
-    # Everything else is the mode's defaults, but for the 4-link kinematic arm's held uniform actions.
-    assert default_agent_config("kinematic", "four_link").random_repeat == 2.0
-    assert default_agent_config("kinematic", "four_link", random_repeat=0.0).random_repeat == 0.0
-    for model, mode in (("four_link", "torque"), ("four_link", "position"), ("five_link", "kinematic"),
-                        ("three_link", "kinematic"), (None, "kinematic")):
+    # Everything else is the mode's defaults, but for the 4- and 5-link kinematic arms' held uniform actions.
+    for model in ("four_link", "five_link"):
+        assert default_agent_config("kinematic", model).random_repeat == 2.0, model
+        assert default_agent_config("kinematic", model, random_repeat=0.0).random_repeat == 0.0, model
+        assert dataclasses.replace(default_agent_config("kinematic", model), search_candidates=0, random_repeat=0.0) \
+            == default_agent_config("kinematic"), model
+    for model, mode in (("four_link", "torque"), ("four_link", "position"), ("five_link", "torque"),
+                        ("six_link", "kinematic"), ("three_link", "kinematic"), (None, "kinematic")):
         assert default_agent_config(mode, model).random_repeat == 0.0, (model, mode)
-    assert dataclasses.replace(default_agent_config("kinematic", "four_link"), search_candidates=0, random_repeat=0.0) \
-        == default_agent_config("kinematic")
     assert dataclasses.replace(default_agent_config("torque", "four_link"), search_candidates=0) \
         == default_agent_config("torque")
     from benchmarks.sweep import Cell

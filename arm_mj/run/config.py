@@ -79,7 +79,7 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # 600k. At the 600k plain budget: torque 92.8 / 92.6 / 90.2 %, kinematic 87.2 / 90.4 / 88.8 %
     # (the old defaults: 91.8 / 91.2 / 83.6 and 86.4 / 90.0 / 86.8; benchmarks/RESULTS.md, "0.18.0").
     # At 5 links one seed went opposite ways at 800k (kinematic 81.2 -> 84.4 %, torque 85.8 -> 82.8 %;
-    # RESULTS, "5 links with the option"), so those arms keep their defaults.
+    # RESULTS, "5 links with the option"), so the torque arm keeps its defaults.
     ("four_link", "torque"): {"search_candidates": 8},
     # The kinematic arm's uniform exploring steps (random_eps) are held for zeta(2)-distributed
     # durations (random_repeat). Seeds 0-2 at the 600k plain budget: 90.2 / 91.8 / 91.2 % on 500 goals
@@ -87,6 +87,11 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # 89.0 / 89.8 / 87.4). The goals gained start from uncurled poses; curled starts fail as often as
     # before (RESULTS, "0.20.0").
     ("four_link", "kinematic"): {"search_candidates": 8, "random_repeat": 2.0},
+    # The 5-link kinematic arm with the 4-link kinematic arm's two: seeds 0-2 at the 800k plain budget
+    # hold 86.8 / 85.0 / 82.4 % of 500 goals, mean 84.7, against 81.2 / 81.0 / 84.2 (mean 82.1) with
+    # neither and 85.4 / 80.4 / 83.2 (83.0) with the held actions alone: the best three-seed mean
+    # measured at 5 links, though seed 2 loses 1.8 points (RESULTS, "0.23.0"). Still under 90 %.
+    ("five_link", "kinematic"): {"search_candidates": 8, "random_repeat": 2.0},
 }
 """DDPGConfig fields the plain command sets for one (arm, mode), over MODE_AGENT_DEFAULTS and under any the user gives"""
 
