@@ -183,6 +183,7 @@ def test_resume_refuses_to_change_what_defines_the_run(smoke_run):
     out, _ = smoke_run
     before = (out / "checkpoint.pt").read_bytes()
     for flags, named in ((["--mode", "kinematic"], "mode"), (["--gamma", "0.5"], "gamma"),
+                         (["--curled-starts", "0.5"], "curled_starts"),
                          (["--total-steps", "100"], "already trained 200")):
         result = _train(["--resume", str(out), *flags, "--no-progress"], timeout=300)
         assert result.returncode != 0

@@ -81,6 +81,7 @@ class ArmReachEnv(gym.Env):
     | hold_steps | 50 | the hold rule's count |
     | reward | "tutorial" | tutorial or tolerance |
     | velocities | None | append joint velocities (None: in the dynamic modes) |
+    | curled_starts | 0.0 | share of episodes that start curled, every limited joint bent one way (a training option) |
     | control_dt | 0.1 | seconds per action |
     | physics_dt | None | MuJoCo timestep in the dynamic modes (None: the model's, 5 ms) |
     | render_mode | None | "rgb_array" or None |
@@ -104,6 +105,7 @@ class ArmReachEnv(gym.Env):
         hold_steps: int = 50,
         reward: str = "tutorial",
         velocities: bool | None = None,
+        curled_starts: float = 0.0,
         control_dt: float = CONTROL_DT,
         physics_dt: float | None = None,
         render_mode: str | None = None,
@@ -124,6 +126,7 @@ class ArmReachEnv(gym.Env):
             hold_steps=hold_steps,
             reward=reward,
             velocities=velocities,
+            curled_starts=curled_starts,
         )
         self.n_sub_steps = control.compute_n_steps(control_dt, self.physics.timestep())
         low, high = self.task.observation_bounds()

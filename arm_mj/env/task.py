@@ -50,6 +50,10 @@ class ReachTask(base.Task):
     strictly inside the goal square. ('tolerance'): dm_control's
     `rewards.tolerance` of the distance, 1 inside the square's half side,
     falling off as a Gaussian over a margin of R.
+    Start: each joint's angle uniform over its range (a free joint's over ±π);
+    `curled_starts` is the share of episodes whose start is curled instead, every
+    limited joint bent the same way (the arm wound up, its finger near the base), a
+    training distribution of starts: held-out evaluation keeps the uniform ones.
     Termination: after `hold_steps` + 1 consecutive on-goal steps (the tutorial's
     `on_goal > 50`); the counter restarts the step the finger leaves.
     The goal mode 'moving' never terminates: the goal circles the base at
@@ -66,6 +70,7 @@ class ReachTask(base.Task):
         reward: str = "tutorial",
         velocities: bool | None = None,
         goal_size: float = 0.04,
+        curled_starts: float = 0.0,
         random=None,
     ):
         if goal_mode not in GOAL_MODES:
@@ -92,6 +97,10 @@ class ReachTask(base.Task):
         if not math.isfinite(goal_speed) or goal_speed < 0 or (goal_mode == "moving" and goal_speed == 0):
             need = "> 0 for goal_mode 'moving'" if goal_mode == "moving" else ">= 0"
             raise ValueError(f"goal_speed must be a finite number {need} (m/s), got {goal_speed}")
+        if (isinstance(curled_starts, bool) or not isinstance(curled_starts, numbers.Real)
+                or not 0.0 <= curled_starts <= 1.0):
+            raise ValueError(f"curled_starts must be a share of episodes in [0, 1], got {curled_starts!r}: "
+                             f"pass e.g. 0.25, or 0 for uniform starts")
         super().__init__(random=random)
         self._generator = np.random.RandomState(random) if not isinstance(
             random, (np.random.RandomState, np.random.Generator)) else random
@@ -117,6 +126,8 @@ class ReachTask(base.Task):
                     f"{self.r_min:.3f} m <= r <= {self.r_max:.3f} m of this arm{beyond}: place it inside"
                 )
         self._ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
+        self._limited = np.flatnonzero(np.isfinite(arm.joint_ranges[:, 1]))
+        self.curled_starts = float(curled_starts)
         self.obs_size = 4 * self.n + 1 + (self.n if self.velocities else 0)
         self._layout, self._base_offset = self.observation_layout(np.zeros(2))
         self._action = np.empty(self.n)
@@ -138,9 +149,22 @@ class ReachTask(base.Task):
     def initialize_episode(self, physics: ArmPhysics) -> None:
         physics.start_episode()
         self._layout, self._base_offset = self.observation_layout(physics.base)
-        physics.set_joint_angles(self.random.uniform(self._ranges[:, 0], self._ranges[:, 1]))
+        physics.set_joint_angles(self.sample_joint_angles())
         physics.set_target(self._sample_goal(physics))
         self.restart_count()
+
+    def sample_joint_angles(self) -> np.ndarray:
+        """A start pose drawn as this task draws one: uniform over each joint's range, or, in a
+        `curled_starts` share of episodes, with every limited joint turned to one side (its
+        drawn magnitude kept, clipped to the range), a side drawn per episode."""
+        angles = self.random.uniform(self._ranges[:, 0], self._ranges[:, 1])
+        # No draw beyond the pose unless curled starts are asked for: the uniform starts' stream stays as it was.
+        if self.curled_starts > 0 and self.random.uniform() < self.curled_starts:
+            side = 1.0 if self.random.uniform() < 0.5 else -1.0
+            limited = self._limited
+            angles[limited] = np.clip(side * np.abs(angles[limited]), self._ranges[limited, 0],
+                                      self._ranges[limited, 1])
+        return angles
 
     def restart_count(self) -> None:
         """Start the hold counter and the step count of a new episode."""

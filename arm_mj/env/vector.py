@@ -99,7 +99,7 @@ class ArmReachVectorEnv(VectorEnv):
     `num_envs`, `max_episode_steps`, `nthread` (threads of the dynamic modes'
     MuJoCo batch, default min(CPUs, num_envs)), and the single env's
     arguments: model, mode, goal_mode, goal, goal_speed, hold_steps, reward,
-    velocities, control_dt, physics_dt. `render_mode` must be None: the
+    velocities, curled_starts, control_dt, physics_dt. `render_mode` must be None: the
     vector env does not render (use the single env for frames).
 
     ## Version History
@@ -122,6 +122,7 @@ class ArmReachVectorEnv(VectorEnv):
         hold_steps: int = 50,
         reward: str = "tutorial",
         velocities: bool | None = None,
+        curled_starts: float = 0.0,
         control_dt: float = CONTROL_DT,
         physics_dt: float | None = None,
         nthread: int | None = None,
@@ -140,6 +141,7 @@ class ArmReachVectorEnv(VectorEnv):
         physics, task = build(
             model, mode, control_dt=control_dt, physics_dt=physics_dt, goal_mode=goal_mode, goal=goal,
             goal_speed=goal_speed, hold_steps=hold_steps, reward=reward, velocities=velocities,
+            curled_starts=curled_starts,
         )
         self.num_envs = N = int(num_envs)
         self.task = task
@@ -171,8 +173,6 @@ class ArmReachVectorEnv(VectorEnv):
         self._velocity_cols = slice(start + 3 * (n + 1), start + 3 * (n + 1) + n)
         self._low, self._high = arm.joint_ranges[:, 0].copy(), arm.joint_ranges[:, 1].copy()
         self._free = np.flatnonzero(np.isinf(self._high))  # unlimited joints, which wrap
-        ranges = arm.joint_ranges
-        self._ranges = np.where(np.isinf(ranges), np.sign(ranges) * np.pi, ranges)  # as ReachTask draws angles
         self._arm = arm
         self._fingerprint: str | None = None  # the compiled model's, on the first checkpoint
         self._target_body = int(m.body(TARGET_BODY).id)
@@ -438,14 +438,14 @@ class ArmReachVectorEnv(VectorEnv):
         for row, i in enumerate(ids):
             rng = self._rng(i)
             # The draws of ReachTask.initialize_episode, in its order, from arm i's generator.
-            angles[row] = rng.uniform(self._ranges[:, 0], self._ranges[:, 1])
+            task.random = rng
+            angles[row] = task.sample_joint_angles()
             if self._moving:
                 radius = rng.uniform(max(task.r_min, 0.3 * task.reach) + task.half_size, 0.9 * task.reach)
                 phase = rng.uniform(-np.pi, np.pi)
                 direction = 1.0 if rng.uniform() < 0.5 else -1.0
                 self._circle[i] = (radius, phase, task.goal_speed / radius, direction)
             else:
-                task.random = rng
                 goals[row] = task.sample_goal()
         if self._moving:
             goals = self._moving_goals(np.zeros(len(ids)), ids)

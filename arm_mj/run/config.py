@@ -135,6 +135,10 @@ class TrainConfig:
     """the hold rule: terminate after hold_steps + 1 consecutive on-goal steps"""
     control_dt: float = 0.1
     """seconds per action"""
+    curled_starts: float = 0.0
+    """share of the training episodes that start curled, every limited joint bent the same way (the
+    arm wound up, its finger near the base), where the learners fail most (benchmarks/RESULTS.md,
+    "0.20.0"); the held-out evaluation keeps the uniform starts. 0: every start uniform"""
     num_envs: int = 16
     """arms stepped together (a vector env), each step one batched actor forward; 1: a single env"""
     device: str | None = None
@@ -162,6 +166,9 @@ class TrainConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
+        if (isinstance(self.curled_starts, bool) or not isinstance(self.curled_starts, (int, float))
+                or not 0.0 <= self.curled_starts <= 1.0):
+            raise ValueError(f"curled_starts must be a share of episodes in [0, 1], got {self.curled_starts!r}")
         if not (isinstance(self.control_dt, (int, float)) and math.isfinite(self.control_dt) and self.control_dt > 0):
             raise ValueError(f"control_dt must be a positive number of seconds, got {self.control_dt!r}")
         if self.device is not None:
@@ -191,5 +198,9 @@ class TrainConfig:
         )
 
     def env_kwargs(self) -> dict:
-        """The Gymnasium env's keyword arguments this run trains and evaluates with."""
+        """The Gymnasium env's keyword arguments this run is evaluated with (held out: uniform starts)."""
         return dict(goal_mode=self.goal_mode, hold_steps=self.hold_steps, control_dt=self.control_dt)
+
+    def train_env_kwargs(self) -> dict:
+        """The Gymnasium env's keyword arguments this run trains with: the evaluation's, and its starts."""
+        return {**self.env_kwargs(), "curled_starts": self.curled_starts}

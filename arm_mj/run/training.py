@@ -96,9 +96,9 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
     if not cfg.threads and resolve_device(cfg.device).type == "cpu":
         tuner = _thread_tuner(agent_cfg, eval_env)
     if cfg.num_envs == 1:
-        env_factory = make_single_env
+        env_factory = functools.partial(make_env, cfg.model, cfg.mode, **cfg.train_env_kwargs())
     else:
-        env_factory = functools.partial(make_vector_env, cfg.model, cfg.mode, cfg.num_envs, **cfg.env_kwargs())
+        env_factory = functools.partial(make_vector_env, cfg.model, cfg.mode, cfg.num_envs, **cfg.train_env_kwargs())
     evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos", make_single_env) if cfg.video
                  else HeldOutEvaluator(eval_env, cfg.eval_episodes, make_single_env))
     try:
