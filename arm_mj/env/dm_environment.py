@@ -113,7 +113,7 @@ def load(
 
     `model` is a bundled name or an MJCF path, `mode` kinematic / position /
     torque; `task_kwargs` go to `ReachTask` (goal_mode, goal, goal_speed,
-    hold_steps, reward, velocities). `seed` seeds the task's RandomState.
+    hold_steps, reward, velocities, curled_starts). `seed` seeds the task's RandomState.
     """
     physics, task = build(model, mode, control_dt=control_dt, physics_dt=physics_dt, seed=seed, **task_kwargs)
     steps = default_time_limit(task.n) if time_limit_steps is None else time_limit_steps
