@@ -25,6 +25,11 @@ import numpy as np
 
 from arm_mj.run.heldout import EVAL_SEED
 
+FOLDED_REACH = 0.4
+"""a start is folded when its finger lies within this share of the arm's reach R of the base"""
+FAR_GOAL = 0.5
+"""a goal is far when it lies more than this share of R from the base"""
+
 
 @dataclasses.dataclass
 class Starts:
@@ -32,6 +37,18 @@ class Starts:
     """(N,) the finger's distance from the base at the start, metres"""
     curled: np.ndarray
     """(N,) every limited joint bent the same way at the start"""
+    goal_radius: np.ndarray
+    """(N,) the goal's distance from the base, metres"""
+    arm_reach: float
+    """R, the arm's reach (the sum of its link lengths), metres"""
+
+    @property
+    def folded(self) -> np.ndarray:
+        return self.reach < FOLDED_REACH * self.arm_reach
+
+    @property
+    def far_goal(self) -> np.ndarray:
+        return self.goal_radius > FAR_GOAL * self.arm_reach
 
 
 def held_out_starts(model: str, mode: str, goal_mode: str, episodes: int) -> Starts:
@@ -40,16 +57,19 @@ def held_out_starts(model: str, mode: str, goal_mode: str, episodes: int) -> Sta
     env = make_env(model, mode, goal_mode=goal_mode)
     physics = env.unwrapped.physics
     limited = np.isfinite(physics.arm.joint_ranges[:, 1])
-    reach, curled = [], []
+    reach, curled, goal_radius = [], [], []
     try:
         for i in range(episodes):
             env.reset(seed=EVAL_SEED + i)
             bends = np.sign(physics.joint_angles()[limited])
             curled.append(bool(abs(bends.sum()) == limited.sum()))
-            reach.append(float(np.linalg.norm(physics.finger() - physics.base[:2])))
+            # Both relative to the base already (ArmPhysics.finger, .target).
+            reach.append(float(np.linalg.norm(physics.finger())))
+            goal_radius.append(float(np.linalg.norm(physics.target())))
+        arm_reach = float(env.unwrapped.task.reach)
     finally:
         env.close()
-    return Starts(np.array(reach), np.array(curled))
+    return Starts(np.array(reach), np.array(curled), np.array(goal_radius), arm_reach)
 
 
 def read_evaluation(path) -> dict:
@@ -120,10 +140,25 @@ def report(failures: dict[str, np.ndarray], starts: Starts) -> list[str]:
         lines.append(f"start reach: {starts.reach[most].mean():.3f} m on the {most.sum()} goals half the runs or more "
                      f"fail, {starts.reach[none].mean():.3f} m on the {none.sum()} goals none fails; curled starts "
                      f"{curled[most].mean():.0%} and {curled[none].mean():.0%} of them ({curled.mean():.0%} of all)")
+    lines += ["", *folded_report(failures, starts)]
     if "DLS IK" in failures:
         dls = failures["DLS IK"]
         lines.append(f"DLS IK fails {dls.sum()} goals: {(dls & most).sum()} of them among those half the runs or more "
                      f"fail, {(dls & none).sum()} among those none fails")
+    return lines
+
+
+def folded_report(failures: dict[str, np.ndarray], starts: Starts) -> list[str]:
+    """Each run's failures on folded and open starts, by far and near goals."""
+    groups = [(f"{start} start, {goal} goal", s & g)
+              for start, s in (("folded", starts.folded), ("open", ~starts.folded))
+              for goal, g in (("far", starts.far_goal), ("near", ~starts.far_goal))]
+    lines = [f"folded: the finger within {FOLDED_REACH:g} R of the base at the start; far: the goal beyond "
+             f"{FAR_GOAL:g} R (R = {starts.arm_reach:g} m)", "",
+             "| run | " + " | ".join(f"{name} ({mask.sum()})" for name, mask in groups) + " |",
+             "|---|" + "---:|" * len(groups)]
+    for name, failed in failures.items():
+        lines.append(f"| {name} | " + " | ".join(_count_and_share(failed[mask]) for _, mask in groups) + " |")
     return lines
 
 

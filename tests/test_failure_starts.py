@@ -28,6 +28,8 @@ def test_the_starts_are_the_held_out_poses():
         angles = env.unwrapped.physics.joint_angles()
         assert starts.reach[i] == pytest.approx(np.linalg.norm(forward_kinematics(angles, lengths)[-1]), abs=1e-9)
         assert starts.curled[i] == (angles[1] * angles[2] > 0)  # the two elbows bent the same way
+        goal = env.unwrapped.task.finger_to_goal(env.unwrapped.physics) + forward_kinematics(angles, lengths)[-1]
+        assert starts.goal_radius[i] == pytest.approx(np.linalg.norm(goal), abs=1e-9)
     env.close()
     assert 0 < starts.curled.sum() < 12
     # One limited joint is always "bent the same way".
@@ -46,6 +48,21 @@ def test_the_report_counts_failures_by_start_and_by_goal(tmp_path, capsys):
     per_goal = starts.curled.astype(int) + (np.arange(12) == 0)
     expected = ", ".join(f"{n}: {(per_goal == n).sum()}" for n in range(3))
     assert f"goals failed by k of the 2 runs: {expected}" in out
+
+
+def test_the_second_table_splits_failures_by_folded_start_and_far_goal(tmp_path, capsys):
+    starts = failure_starts.held_out_starts("four_link", "kinematic", "random", 40)
+    folded = starts.reach < 0.4 * 0.4  # the 4-link arm reaches 0.4 m
+    far = starts.goal_radius > 0.5 * 0.4
+    assert 0 < folded.sum() < 40 and 0 < far.sum() < 40
+    hard = folded & far
+    path = _evaluation(tmp_path / "r.json", hard, model="four_link")
+    assert failure_starts.main([path]) == 0
+    out = capsys.readouterr().out
+    counts = [hard.sum(), (folded & ~far).sum(), (~folded & far).sum(), (~folded & ~far).sum()]
+    assert (f"| folded start, far goal ({counts[0]}) | folded start, near goal ({counts[1]}) | "
+            f"open start, far goal ({counts[2]}) | open start, near goal ({counts[3]}) |") in out
+    assert f"| r | {counts[0]} (100.0%) | 0 (0.0%) | 0 (0.0%) | 0 (0.0%) |" in out
 
 
 def test_evaluations_of_different_arms_are_refused(tmp_path):
