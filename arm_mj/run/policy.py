@@ -85,7 +85,8 @@ def check_same_model(state: dict, cfg: TrainConfig, where) -> None:
 
 
 def load_policy(checkpoint_path, device: str | None = "cpu"):
-    """(greedy policy, env, TrainConfig) from a checkpoint: the env is built as the run trained."""
+    """(greedy policy, env, TrainConfig) from a checkpoint: the env is built as the run was evaluated
+    (its training starts, with --curled-starts, are not the held-out ones)."""
     state = checkpoint.load(checkpoint_path)
     cfg = TrainConfig(**checkpoint.run_config(state))
     check_same_model(state, cfg, f"checkpoint {checkpoint_path}")
