@@ -13,6 +13,9 @@ is about reward / (1 - gamma)). Each stuck goal is then run again from the same 
 by the planned-pose reference (benchmarks/joint_space_plan.py), and both episodes'
 returns discounted at the learner's own gamma are compared: where the plan's is higher,
 the trap is not what the learner's objective asks for, but a learner's failure.
+`--gammas G ...` compares the same two episodes at other discounts as well: where the
+plan's return is higher at a longer horizon only, the trap is what a discount of the
+learner's own asks for.
 """
 
 from __future__ import annotations
@@ -48,25 +51,38 @@ class StuckJoint:
     """the planned-pose reference's return from the same start, discounted the same"""
     plan_success: bool
     """the planned-pose reference met the hold rule on this goal"""
+    other_discounts: dict = dataclasses.field(default_factory=dict)
+    """gamma -> (policy's, planned pose's) returns discounted at that gamma, for each of --gammas"""
 
 
 class _Discounted:
-    """An episode's on_step hook: its return discounted at gamma, and its last observation and reward."""
+    """An episode's on_step hook: its rewards, their sum discounted at gamma, and its last observation and reward."""
 
     def __init__(self, gamma: float):
-        self.gamma, self.value, self.discount, self.obs, self.reward = gamma, 0.0, 1.0, None, 0.0
+        self.gamma, self.rewards, self.obs, self.reward = gamma, [], None, 0.0
 
     def __call__(self, _env, obs, info):
         # The reward is exactly the sum of its reward_* terms (arm_mj.env.gym_env); the reset's info has none.
         if self.obs is not None:
             self.reward = float(sum(v for k, v in info.items() if k.startswith("reward_")))
-            self.value += self.discount * self.reward
-            self.discount *= self.gamma
+            self.rewards.append(self.reward)
         self.obs = obs
 
+    def value_at(self, gamma: float) -> float:
+        value, discount = 0.0, 1.0
+        for reward in self.rewards:
+            value += discount * reward
+            discount *= gamma
+        return value
 
-def stuck_joints(agent, env, episodes: int) -> list[StuckJoint]:
-    """The stuck joints of `agent`'s greedy policy over the first `episodes` held-out goals of `env`."""
+    @property
+    def value(self) -> float:
+        return self.value_at(self.gamma)
+
+
+def stuck_joints(agent, env, episodes: int, gammas=()) -> list[StuckJoint]:
+    """The stuck joints of `agent`'s greedy policy over the first `episodes` held-out goals of
+    `env`; each also compares the two episodes' returns at every discount in `gammas`."""
     from arm_mj.env.rollout import run_episode
     from benchmarks.joint_space_plan import planned_policy
 
@@ -94,7 +110,8 @@ def stuck_joints(agent, env, episodes: int) -> list[StuckJoint]:
             found.append(StuckJoint(goal, int(j), float(pre_tanh[j]), bool(action[0, j].item() * side > 0),
                                     float(grad[0, j].item() * side), float(q.item()),
                                     policy_run.reward / (1.0 - gamma), policy_run.value, plan_run.value,
-                                    bool(planned.success)))
+                                    bool(planned.success),
+                                    {g: (policy_run.value_at(g), plan_run.value_at(g)) for g in gammas}))
     return found
 
 
@@ -102,13 +119,18 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", required=True, help="run directory or checkpoint.pt")
     parser.add_argument("--episodes", type=int, default=100, help="held-out goals to step (default 100)")
+    parser.add_argument("--gammas", type=float, nargs="+", default=[], metavar="G",
+                        help="other discounts to compare the policy's and the planned pose's returns at")
     args = parser.parse_args(argv)
+    bad = [g for g in args.gammas if not 0.0 <= g < 1.0]
+    if bad:
+        parser.error(f"--gammas must lie in [0, 1), got {bad}")
     torch.set_num_threads(1)
     from arm_mj.run.policy import load_policy
 
     policy, env, _ = load_policy(args.checkpoint)
     try:
-        found = stuck_joints(policy.agent, env, args.episodes)
+        found = stuck_joints(policy.agent, env, args.episodes, tuple(args.gammas))
     finally:
         env.close()
     print("| goal | joint | presses into the stop | pre-tanh u | dQ/da towards the stop | Q | staying is worth "
@@ -130,6 +152,10 @@ def main(argv=None) -> int:
         print(f"the planned pose holds {sum(s.plan_success for s in by_goal)} of those {goals} goals from the same "
               f"starts, and its return discounted at the learner's gamma is higher than the policy's on "
               f"{sum(s.plan_return > s.policy_return for s in by_goal)}")
+        for g in args.gammas:
+            higher = sum(s.other_discounts[g][1] > s.other_discounts[g][0] for s in by_goal)
+            print(f"at gamma {g:g}, the planned pose's discounted return is higher than the policy's on {higher} "
+                  f"of those {goals} goals")
     else:
         print(f"no goal of {args.episodes} was missed with a joint on its stop")
     return 0

@@ -25,7 +25,7 @@ def test_an_actor_saturated_on_the_elbow_is_reported_pressing_it_into_its_stop(m
         with torch.no_grad():  # the elbow's output at u = -6 whatever the state: folded onto its lower stop
             final.weight.zero_()
             final.bias.copy_(torch.tensor([0.0, -6.0]))
-        found = stuck_joints(agent, env, episodes=4)
+        found = stuck_joints(agent, env, episodes=4, gammas=(0.0, 0.99))
         obs, _ = env.reset(seed=EVAL_SEED)  # goal 0 by hand: sum of gamma^t r_t
         expected, discount, done = 0.0, 1.0, False
         while not done:
@@ -44,6 +44,17 @@ def test_an_actor_saturated_on_the_elbow_is_reported_pressing_it_into_its_stop(m
     assert all(s.plan_success and s.plan_return > s.policy_return for s in found)
     assert all(s.policy_return < 0 for s in found)
     assert found[0].policy_return == pytest.approx(expected, rel=1e-12)
+    # At gamma 0 a return is its first reward; at 0.9 it is the learner's.
+    for s in found:
+        assert set(s.other_discounts) == {0.0, 0.99}
+        assert s.other_discounts[0.99][0] < s.policy_return < 0  # pressed for ever: more steps count at 0.99
+    env = make_env("two_link", mode)
+    try:
+        obs, _ = env.reset(seed=EVAL_SEED)
+        _, first_reward, *_ = env.step(agent.act(obs, explore=False))
+    finally:
+        env.close()
+    assert found[0].other_discounts[0.0][0] == pytest.approx(first_reward, rel=1e-12)
 
 
 def test_the_cli_reads_a_checkpoint_and_prints_a_row_per_stuck_joint(tmp_path, capsys):
@@ -56,10 +67,14 @@ def test_the_cli_reads_a_checkpoint_and_prints_a_row_per_stuck_joint(tmp_path, c
                              "--total-steps", "200", "--eval-every", "200", "--out", str(out), *tiny],
                             env=dict(os.environ, OMP_NUM_THREADS="1"), capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert stuck_joints.main(["--checkpoint", str(out), "--episodes", "3"]) == 0
+    assert stuck_joints.main(["--checkpoint", str(out), "--episodes", "3", "--gammas", "0.99"]) == 0
     printed = capsys.readouterr().out
     rows = [line for line in printed.splitlines() if line.startswith("| ") and line[2].isdigit()]
     if rows:
         assert f"{len(rows)} stuck joints on" in printed
+        assert "at gamma 0.99, the planned pose's discounted return is higher than the policy's on" in printed
     else:
         assert "no goal of 3 was missed with a joint on its stop" in printed
+    with pytest.raises(SystemExit):
+        stuck_joints.main(["--checkpoint", str(out), "--gammas", "1.0"])
+    assert "--gammas must lie in [0, 1)" in capsys.readouterr().err
