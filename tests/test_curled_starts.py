@@ -110,3 +110,10 @@ def test_a_run_trains_on_curled_starts_and_is_evaluated_on_uniform_ones(tmp_path
     assert ("vector", 0.75) in made
     assert {share for kind, share in made if kind == "single"} == {0.0}  # the held-out evaluation's envs
     assert summary["config"]["train"]["curled_starts"] == 0.75
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "torque"])
+def test_the_vector_env_resumes_curled_starts_bit_for_bit(mode):
+    from test_vector import check_resume  # the vector env's own resume check, with curled starts
+
+    check_resume("four_link", mode, curled_starts=0.5)
