@@ -55,9 +55,19 @@ def test_a_share_curls_about_that_share_of_the_starts_on_top_of_the_uniform_ones
 
 
 def test_at_share_zero_the_starts_and_goals_are_the_uniform_env_s():
+    from gymnasium.utils import seeding
+
     plain, zero = make_env("four_link", "torque"), make_env("four_link", "torque", curled_starts=0.0)
+    physics, task = zero.unwrapped.physics, zero.unwrapped.task
+    ranges = physics.arm.joint_ranges
+    low, high = np.where(np.isinf(ranges), np.sign(ranges) * np.pi, ranges).T
     for seed in range(5):
         np.testing.assert_array_equal(plain.reset(seed=seed)[0], zero.reset(seed=seed)[0])
+        # The seed's generator draws the pose and then the goal, nothing between them.
+        rng = seeding.np_random(seed)[0]
+        np.testing.assert_allclose(physics.joint_angles(), rng.uniform(low, high), atol=1e-12)
+        task.random = rng
+        np.testing.assert_allclose(physics.target(), task.sample_goal(), atol=1e-12)
 
 
 @pytest.mark.parametrize("mode", ["kinematic", "torque"])

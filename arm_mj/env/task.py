@@ -39,6 +39,13 @@ def reachable_annulus(arm: ArmModel, samples: int = 20000) -> tuple[float, float
     return float(radii.min()), arm.reach
 
 
+def check_curled_starts(share) -> None:
+    """A ValueError naming `curled_starts` unless `share` is a number in [0, 1]."""
+    if isinstance(share, bool) or not isinstance(share, numbers.Real) or not 0.0 <= share <= 1.0:
+        raise ValueError(f"curled_starts must be a share of episodes in [0, 1], got {share!r}: "
+                         f"pass e.g. 0.25, or 0 for uniform starts")
+
+
 class ReachTask(base.Task):
     """Move the finger into the goal square and hold it there.
 
@@ -97,10 +104,7 @@ class ReachTask(base.Task):
         if not math.isfinite(goal_speed) or goal_speed < 0 or (goal_mode == "moving" and goal_speed == 0):
             need = "> 0 for goal_mode 'moving'" if goal_mode == "moving" else ">= 0"
             raise ValueError(f"goal_speed must be a finite number {need} (m/s), got {goal_speed}")
-        if (isinstance(curled_starts, bool) or not isinstance(curled_starts, numbers.Real)
-                or not 0.0 <= curled_starts <= 1.0):
-            raise ValueError(f"curled_starts must be a share of episodes in [0, 1], got {curled_starts!r}: "
-                             f"pass e.g. 0.25, or 0 for uniform starts")
+        check_curled_starts(curled_starts)
         super().__init__(random=random)
         self._generator = np.random.RandomState(random) if not isinstance(
             random, (np.random.RandomState, np.random.Generator)) else random

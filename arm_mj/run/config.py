@@ -153,7 +153,7 @@ class TrainConfig:
 
     def __post_init__(self):
         from arm_mj.env.models import MODES
-        from arm_mj.env.task import GOAL_MODES
+        from arm_mj.env.task import GOAL_MODES, check_curled_starts
 
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
@@ -166,9 +166,7 @@ class TrainConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
-        if (isinstance(self.curled_starts, bool) or not isinstance(self.curled_starts, (int, float))
-                or not 0.0 <= self.curled_starts <= 1.0):
-            raise ValueError(f"curled_starts must be a share of episodes in [0, 1], got {self.curled_starts!r}")
+        check_curled_starts(self.curled_starts)
         if not (isinstance(self.control_dt, (int, float)) and math.isfinite(self.control_dt) and self.control_dt > 0):
             raise ValueError(f"control_dt must be a positive number of seconds, got {self.control_dt!r}")
         if self.device is not None:
