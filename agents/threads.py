@@ -7,10 +7,12 @@ scheduler has taken away (benchmarks/RESULTS.md, "0.15.0"). Neither count is
 right for both cases, and a user's machine can change between them mid-run. Where a DDPG
 update gives the same numbers on any thread count, the count can change at any update without
 changing what is learned, and this picks it by measurement. That holds where the matrix
-products do: on the AMD EPYC and the AMX Xeon this project trained on, not on an AVX-512 Xeon,
-whose MKL splits a weight gradient's batch sum between threads unless told to keep results
-independent of the count (MKL_CBWR=AUTO,STRICT, which changes its one-thread numbers too:
-benchmarks/RESULTS.md, "0.22.0"). `counts_agree` tells the two apart before a run tunes.
+products do: on the AMD EPYC (Zen 3) and the AMX Xeon this project trained on, not on an
+AVX-512 Xeon, whose MKL splits a weight gradient's batch sum between threads unless told to
+keep results independent of the count (MKL_CBWR=AUTO,STRICT, which changes its one-thread
+numbers too: benchmarks/RESULTS.md, "0.22.0"), nor in bf16 on an AMD EPYC with AVX512-BF16
+(Zen 5), whose oneDNN splits one layer's weight gradient (RESULTS, "0.26.0"). `counts_agree`
+tells them apart, in the update's own precision, before a run tunes.
 """
 from __future__ import annotations
 
@@ -119,24 +121,38 @@ def layer_widths(cfg, obs_dim: int, act_dim: int) -> tuple[tuple[int, ...], tupl
     return (obs_dim, *cfg.actor_hidden, act_dim), (obs_dim + act_dim, *cfg.critic_hidden, 1)
 
 
-def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]]) -> bool:
+def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]], bf16: bool = False) -> bool:
     """Whether this process's matrix products give the same bits on one thread and on
     `max_threads`, for every layer of the networks whose widths `chains` lists (input, hidden
-    ..., output) at `batch` rows: the forward product, the input gradient and the weight
-    gradient, whose sum over the batch is what a BLAS may split between threads. A few
-    milliseconds; the caller's thread count is restored."""
+    ..., output) at `batch` rows: the forward product, the input gradient, the weight gradient
+    and the bias gradient, whose sums over the batch are what a kernel may split between threads.
+    `bf16`: in the precision a bf16 update runs them in (bf16 operands, and oneDNN's fused
+    forward where this torch has it), whose kernels split other products than fp32's: on an AMD
+    EPYC with AVX512-BF16 the actor's first weight gradient at 13 inputs and batch 4096 does, and
+    its fp32 products do not (benchmarks/RESULTS.md, "0.26.0"). A few milliseconds; the caller's
+    thread count is restored."""
     import torch
 
+    from agents import fused
+
+    dtype = torch.bfloat16 if bf16 else torch.float32
+    fused_forward = bf16 and fused.AVAILABLE
     before = torch.get_num_threads()
     gen = torch.Generator().manual_seed(0)
     products = []
     for widths in chains:
         for fan_in, fan_out in zip(widths[:-1], widths[1:]):
-            x = torch.randn(batch, fan_in, generator=gen)
-            w = torch.randn(fan_out, fan_in, generator=gen)
-            b = torch.randn(fan_out, generator=gen)
-            g = torch.randn(batch, fan_out, generator=gen)
-            products.append(lambda x=x, w=w, b=b, g=g: (torch.addmm(b, x, w.t()), g @ w, g.t() @ x))
+            x, w, b, g = (torch.randn(*shape, generator=gen).to(dtype)
+                          for shape in ((batch, fan_in), (fan_out, fan_in), (fan_out,), (batch, fan_out)))
+
+            def layer(x=x, w=w, b=b, g=g):
+                out = [torch.addmm(b, x, w.t()), g @ w, g.t() @ x, g.sum(0)]
+                if fused_forward:
+                    with torch.no_grad():
+                        out.append(fused._LinearPointwise.apply(x, w, b, True))
+                return out
+
+            products.append(layer)
     try:
         torch.set_num_threads(1)
         one = [f() for f in products]

@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from agents import DDPG, DDPGConfig, fused
+from agents.ddpg import bf16_is_fast
 from agents.threads import ThreadTuner, counts_agree, layer_widths
 
 
@@ -83,8 +84,8 @@ OBS_DIM, ACT_DIM, BATCH = 13, 3, 4096
 CHAINS = ((OBS_DIM, 512, 64, ACT_DIM), (OBS_DIM + ACT_DIM, 512, 64, 1))  # DDPGConfig()'s networks, written out
 
 
-def _updates_agree_across_counts() -> bool:
-    """Whether six default updates leave the same state (and losses) on one thread, on two, and on a changing count."""
+def _updates_agree_across_counts(bf16: bool = False) -> bool:
+    """Whether six default updates (in bf16 or fp32) leave the same state (and losses) on one thread, on two, and on a changing count."""
     rng = np.random.default_rng(0)
     batches = []
     for _ in range(6):
@@ -98,7 +99,7 @@ def _updates_agree_across_counts() -> bool:
     before = torch.get_num_threads()
 
     def train(counts):
-        agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), DDPGConfig(), device="cpu", seed=3)
+        agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), DDPGConfig(bf16=bf16), device="cpu", seed=3)
         losses = []
         for b, n in zip(batches, counts):
             torch.set_num_threads(n)
@@ -122,11 +123,15 @@ def _updates_agree_across_counts() -> bool:
     return all(losses == one_losses and same(one, state) for state, losses in results)
 
 
-def test_the_probe_of_the_matrix_products_says_whether_the_update_gives_the_same_numbers_on_any_count():
+# bf16 is probed only where the CPU runs it natively: emulated, six updates take half a minute.
+@pytest.mark.parametrize("bf16", [False, pytest.param(True, marks=pytest.mark.skipif(
+    not bf16_is_fast(torch.device("cpu")), reason="no bf16 units on this CPU"))])
+def test_the_probe_of_the_matrix_products_says_whether_the_update_gives_the_same_numbers_on_any_count(bf16):
     """What makes it safe to change the count mid-run: where the probe says so, the state after
     some updates is bit for bit the same on one thread, two and a changing count; where it says
-    not (an AVX-512 Xeon's MKL), the update does differ, and the run does not tune."""
-    assert counts_agree(2, BATCH, CHAINS) == _updates_agree_across_counts()
+    not (an AVX-512 Xeon's MKL in fp32, an AVX512-BF16 EPYC's oneDNN in bf16), the update does
+    differ, and the run does not tune. Each precision is probed in its own kernels."""
+    assert counts_agree(2, BATCH, CHAINS, bf16=bf16) == _updates_agree_across_counts(bf16)
 
 
 _STRICT_CHILD = """
@@ -157,7 +162,8 @@ def test_where_the_counts_disagree_the_run_stays_on_one_thread_and_says_why(tmp_
     from arm_mj.run.config import TrainConfig, default_agent_config
 
     probed = []
-    monkeypatch.setattr(training, "counts_agree", lambda threads, batch, chains: probed.append((threads, batch, chains)) or False)
+    monkeypatch.setattr(training, "counts_agree",
+                        lambda threads, batch, chains, bf16: probed.append((threads, batch, chains, bf16)) or False)
     agent_cfg = default_agent_config("kinematic", batch_size=512, learning_starts=320)
     before = torch.get_num_threads()
     torch.set_num_threads(2)
@@ -167,8 +173,9 @@ def test_where_the_counts_disagree_the_run_stays_on_one_thread_and_says_why(tmp_
         assert torch.get_num_threads() == 2  # given back as the caller had it
     finally:
         torch.set_num_threads(before)
-    # The 2-link kinematic arm: 9 observations, 2 actions; the networks' widths as configured.
-    assert probed == [(2, 512, ((9, 512, 64, 2), (11, 512, 64, 1)))]
+    # The 2-link kinematic arm: 9 observations, 2 actions; the networks' widths as configured,
+    # probed in the precision the updates run in.
+    assert probed == [(2, 512, ((9, 512, 64, 2), (11, 512, 64, 1)), bf16_is_fast(torch.device("cpu")))]
     assert summary["update_threads"] == {}
     assert "round differently on 1 and 2 threads" in capsys.readouterr().err
 

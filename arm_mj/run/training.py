@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from agents import DDPGConfig
-from agents.ddpg import resolve_device
+from agents.ddpg import precision_name, resolve_device, uses_bf16
 from agents.threads import ThreadTuner, counts_agree, layer_widths
 from arm_mj.env.gym_env import make_env, make_vector_env
 from arm_mj.env.models import load_arm
@@ -68,12 +68,15 @@ def _thread_tuner(agent_cfg: DDPGConfig, env) -> ThreadTuner | None:
 
     threads = torch.get_num_threads()
     chains = layer_widths(agent_cfg, env.observation_space.shape[0], env.action_space.shape[0])
-    if threads > 1 and not counts_agree(threads, agent_cfg.batch_size, chains):
+    bf16 = uses_bf16(agent_cfg, torch.device("cpu"))
+    if threads > 1 and not counts_agree(threads, agent_cfg.batch_size, chains, bf16=bf16):
         torch.set_num_threads(1)
-        print(f"note: this CPU's matrix products round differently on 1 and {threads} threads, so the "
-              f"learner stays on one thread to keep the seed's curve; MKL_CBWR=AUTO,STRICT (set before "
-              f"the process starts) makes them agree on another curve, or --threads N fixes a count "
-              f"(agents/threads.py)", file=sys.stderr)
+        # MKL's switch reaches its own fp32 products, not oneDNN's bf16 ones.
+        fix = ("MKL_CBWR=AUTO,STRICT (set before the process starts) makes them agree on another curve, "
+               if not bf16 else "")
+        print(f"note: this CPU's {precision_name(bf16)} matrix products round differently on 1 and {threads} "
+              f"threads for these networks, so the learner stays on one thread to keep the seed's curve; "
+              f"{fix}--threads N fixes a count (agents/threads.py)", file=sys.stderr)
         return None
     return ThreadTuner(threads)
 
