@@ -121,6 +121,25 @@ def layer_widths(cfg, obs_dim: int, act_dim: int) -> tuple[tuple[int, ...], tupl
     return (obs_dim, *cfg.actor_hidden, act_dim), (obs_dim + act_dim, *cfg.critic_hidden, 1)
 
 
+def _cancelling(batch: int, widths: tuple[int, int], gen, dtype):
+    """Rows (x, g, g_signed) whose batch sums cancel: every row of x has its negation at another
+    row, with the same row of g there, so g.T @ x sums to zero exactly, and g_signed's rows cancel
+    the same way for its sum over the batch. Each partial sum a kernel forms is far from the
+    total, so its rounding error is the result, and another order of the sum (a split between
+    threads) shows in thousands of elements even in bf16. On random rows the rounding to bf16
+    hides it: a random probe missed the split that six updates revealed (RESULTS, "0.26.0")."""
+    import torch
+
+    half, extra = divmod(batch, 2)
+    x0, g0 = (torch.randn(half, width, generator=gen).to(dtype) for width in widths)
+    tail = [torch.randn(extra, width, generator=gen).to(dtype) for width in widths]
+    order = torch.randperm(batch, generator=gen)
+    x = torch.cat([x0, -x0, tail[0]])[order]
+    g = torch.cat([g0, g0, tail[1]])[order]
+    g_signed = torch.cat([g0, -g0, tail[1]])[order]
+    return x, g, g_signed
+
+
 def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]], bf16: bool = False) -> bool:
     """Whether this process's matrix products give the same bits on one thread and on
     `max_threads`, for every layer of the networks whose widths `chains` lists (input, hidden
@@ -128,9 +147,9 @@ def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]], 
     and the bias gradient, whose sums over the batch are what a kernel may split between threads.
     `bf16`: in the precision a bf16 update runs them in (bf16 operands, and oneDNN's fused
     forward where this torch has it), whose kernels split other products than fp32's: on an AMD
-    EPYC with AVX512-BF16 the actor's first weight gradient at 13 inputs and batch 4096 does, and
-    its fp32 products do not (benchmarks/RESULTS.md, "0.26.0"). A few milliseconds; the caller's
-    thread count is restored."""
+    EPYC with AVX512-BF16 the first layers' weight gradients (9 to 64 inputs, batch 4096) do, and
+    its fp32 products do not (benchmarks/RESULTS.md, "0.26.0"). Well under a second; the
+    caller's thread count is restored."""
     import torch
 
     from agents import fused
@@ -144,9 +163,11 @@ def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]], 
         for fan_in, fan_out in zip(widths[:-1], widths[1:]):
             x, w, b, g = (torch.randn(*shape, generator=gen).to(dtype)
                           for shape in ((batch, fan_in), (fan_out, fan_in), (fan_out,), (batch, fan_out)))
+            pairs = _cancelling(batch, (fan_in, fan_out), gen, dtype)
 
-            def layer(x=x, w=w, b=b, g=g):
-                out = [torch.addmm(b, x, w.t()), g @ w, g.t() @ x, g.sum(0)]
+            def layer(x=x, w=w, b=b, g=g, pairs=pairs):
+                x_pairs, g_pairs, g_signed = pairs
+                out = [torch.addmm(b, x, w.t()), g @ w, g_pairs.t() @ x_pairs, g_signed.sum(0)]
                 if fused_forward:
                     with torch.no_grad():
                         out.append(fused._LinearPointwise.apply(x, w, b, True))

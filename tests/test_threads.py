@@ -84,22 +84,22 @@ OBS_DIM, ACT_DIM, BATCH = 13, 3, 4096
 CHAINS = ((OBS_DIM, 512, 64, ACT_DIM), (OBS_DIM + ACT_DIM, 512, 64, 1))  # DDPGConfig()'s networks, written out
 
 
-def _updates_agree_across_counts(bf16: bool = False) -> bool:
+def _updates_agree_across_counts(bf16: bool = False, obs_dim: int = OBS_DIM, act_dim: int = ACT_DIM) -> bool:
     """Whether six default updates (in bf16 or fp32) leave the same state (and losses) on one thread, on two, and on a changing count."""
     rng = np.random.default_rng(0)
     batches = []
     for _ in range(6):
         from agents import ReplayBatch
 
-        batches.append(ReplayBatch(rng.normal(size=(BATCH, OBS_DIM)).astype(np.float32),
-                                   rng.uniform(-1, 1, (BATCH, ACT_DIM)).astype(np.float32),
+        batches.append(ReplayBatch(rng.normal(size=(BATCH, obs_dim)).astype(np.float32),
+                                   rng.uniform(-1, 1, (BATCH, act_dim)).astype(np.float32),
                                    rng.normal(size=BATCH).astype(np.float32),
-                                   rng.normal(size=(BATCH, OBS_DIM)).astype(np.float32),
+                                   rng.normal(size=(BATCH, obs_dim)).astype(np.float32),
                                    rng.random(BATCH) < 0.02, rng.random(BATCH) < 0.02))
     before = torch.get_num_threads()
 
     def train(counts):
-        agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), DDPGConfig(bf16=bf16), device="cpu", seed=3)
+        agent = DDPG(obs_dim, -np.ones(act_dim), np.ones(act_dim), DDPGConfig(bf16=bf16), device="cpu", seed=3)
         losses = []
         for b, n in zip(batches, counts):
             torch.set_num_threads(n)
@@ -124,14 +124,19 @@ def _updates_agree_across_counts(bf16: bool = False) -> bool:
 
 
 # bf16 is probed only where the CPU runs it natively: emulated, six updates take half a minute.
+# The 2-link kinematic arm's widths too: there a probe on random rows said the bf16 products agree
+# on an AVX512-BF16 EPYC, and the updates did not.
+@pytest.mark.parametrize("obs_dim, act_dim", [(OBS_DIM, ACT_DIM), (9, 2)])
 @pytest.mark.parametrize("bf16", [False, pytest.param(True, marks=pytest.mark.skipif(
     not bf16_is_fast(torch.device("cpu")), reason="no bf16 units on this CPU"))])
-def test_the_probe_of_the_matrix_products_says_whether_the_update_gives_the_same_numbers_on_any_count(bf16):
+def test_the_probe_of_the_matrix_products_says_whether_the_update_gives_the_same_numbers_on_any_count(
+        bf16, obs_dim, act_dim):
     """What makes it safe to change the count mid-run: where the probe says so, the state after
     some updates is bit for bit the same on one thread, two and a changing count; where it says
     not (an AVX-512 Xeon's MKL in fp32, an AVX512-BF16 EPYC's oneDNN in bf16), the update does
     differ, and the run does not tune. Each precision is probed in its own kernels."""
-    assert counts_agree(2, BATCH, CHAINS, bf16=bf16) == _updates_agree_across_counts(bf16)
+    chains = ((obs_dim, 512, 64, act_dim), (obs_dim + act_dim, 512, 64, 1))
+    assert counts_agree(2, BATCH, chains, bf16=bf16) == _updates_agree_across_counts(bf16, obs_dim, act_dim)
 
 
 _STRICT_CHILD = """
@@ -242,3 +247,30 @@ def test_the_probed_widths_are_the_agents_own_layers():
         return (linears[0].in_features, *(m.out_features for m in linears))
 
     assert layer_widths(DDPGConfig(), OBS_DIM, ACT_DIM) == (widths(agent.actor), widths(agent.critic)) == CHAINS
+
+
+def test_the_probe_rows_cancel_so_another_order_of_the_batch_sum_shows_even_in_bf16():
+    """Why counts_agree probes the batch sums on `_cancelling` rows: a split of the sum between
+    threads, emulated here as two half sums added, changes thousands of rounded bf16 results
+    there, where on random rows it changes next to none (the rows an earlier probe used)."""
+    from agents.threads import _cancelling
+
+    def changed_by_a_split(x, g):
+        x, g = x.float(), g.float()
+        whole = (g.t() @ x).to(torch.bfloat16)
+        halves = (g[:2048].t() @ x[:2048] + g[2048:].t() @ x[2048:]).to(torch.bfloat16)
+        return int((whole != halves).sum())
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        gen = torch.Generator().manual_seed(0)
+        x, g, g_signed = _cancelling(BATCH, (13, 512), gen, torch.bfloat16)
+        assert x.shape == (BATCH, 13) and g.shape == g_signed.shape == (BATCH, 512)
+        assert (g.double().t() @ x.double()).abs().max() < 1e-9  # zero but for float64's own rounding
+        assert g_signed.double().sum(0).abs().max() < 1e-9
+        assert changed_by_a_split(x, g) > 1000
+        random_x, random_g = torch.randn(BATCH, 13, generator=gen), torch.randn(BATCH, 512, generator=gen)
+        assert changed_by_a_split(random_x.to(torch.bfloat16), random_g.to(torch.bfloat16)) < 100
+    finally:
+        torch.set_num_threads(before)
