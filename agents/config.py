@@ -108,7 +108,7 @@ class DDPGConfig:
     alone). An option, not DDPG: the points give a joint's nearness to its stop only through products of
     coordinates"""
     bf16: bool | None = None
-    """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX, a CUDA GPU)"""
+    """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX or AVX512-BF16, a CUDA GPU)"""
 
     def __post_init__(self):
         # JSON/argparse round trips turn tuples into lists; keep one canonical type.

@@ -147,7 +147,7 @@ def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]], 
     and the bias gradient, whose sums over the batch are what a kernel may split between threads.
     `bf16`: in the precision a bf16 update runs them in (bf16 operands, and oneDNN's fused
     forward where this torch has it), whose kernels split other products than fp32's: on an AMD
-    EPYC with AVX512-BF16 the first layers' weight gradients (9 to 64 inputs, batch 4096) do, and
+    EPYC with AVX512-BF16 the first layers' weight gradients (9 to 16 inputs, batch 4096) do, and
     its fp32 products do not (benchmarks/RESULTS.md, "0.26.0"). Well under a second; the
     caller's thread count is restored."""
     import torch
