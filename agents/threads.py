@@ -11,7 +11,7 @@ products do: on the AMD EPYC (Zen 3) and the AMX Xeon this project trained on, n
 AVX-512 Xeon, whose MKL splits a weight gradient's batch sum between threads unless told to
 keep results independent of the count (MKL_CBWR=AUTO,STRICT, which changes its one-thread
 numbers too: benchmarks/RESULTS.md, "0.22.0"), nor in bf16 on an AMD EPYC with AVX512-BF16
-(Zen 5), whose oneDNN splits one layer's weight gradient (RESULTS, "0.26.0"). `counts_agree`
+(Zen 5), whose oneDNN splits the first layers' weight gradients (RESULTS, "0.26.0"). `counts_agree`
 tells them apart, in the update's own precision, before a run tunes.
 """
 from __future__ import annotations
