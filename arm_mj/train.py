@@ -36,14 +36,15 @@ def _add_dataclass_options(parser: argparse.ArgumentParser, cls, title: str, ski
         default = field.default
         # argparse %-formats help: a field documented with a percentage must not break --help.
         help_text = f"{helps.get(field.name, '').replace('%', '%%')} (default: {default})"
-        if hint is bool:
-            group.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=help_text)
-            continue
         origin_args = typing.get_args(hint)
         if typing.get_origin(hint) is tuple:
             group.add_argument(flag, type=int, nargs="+", default=None, help=help_text)
             continue
         base = next((a for a in origin_args if a is not type(None)), hint) if origin_args else hint
+        if base is bool:
+            # bool | None too (DDPGConfig.bf16): type=bool would read "--bf16 false" as True.
+            group.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=help_text)
+            continue
         group.add_argument(flag, type=base, default=None, help=help_text)
 
 

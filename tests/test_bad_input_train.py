@@ -251,3 +251,17 @@ def test_no_warning_that_is_not_about_the_run(tmp_path):
     result = _cli("arm_mj.train", "--total-steps", "60", "--eval-every", "60", "--out", tmp_path / "t", *TINY, env=env)
     assert result.returncode == 0, result.stderr
     assert result.stderr.strip() == ""
+
+
+def test_an_optional_bool_field_takes_a_flag_and_its_no_form():
+    """DDPGConfig.bf16 is bool | None: --bf16 / --no-bf16 set it, leaving it out leaves it to the
+    device, and a value after the flag is refused rather than read as True ("--bf16 false" did)."""
+    from agents import DDPGConfig
+    from arm_mj.train import _overrides, build_parser
+
+    parser = build_parser()
+    assert _overrides(parser.parse_args(["--bf16"]), DDPGConfig)["bf16"] is True
+    assert _overrides(parser.parse_args(["--no-bf16"]), DDPGConfig)["bf16"] is False
+    assert "bf16" not in _overrides(parser.parse_args([]), DDPGConfig)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--bf16", "false"])
