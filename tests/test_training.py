@@ -256,16 +256,16 @@ def test_every_mode_decays_the_actor_rate_and_only_the_kinematic_one_adds_unifor
     assert default_agent_config("torque", actor_lr_final=None).actor_lr_final is None  # the user can switch it off
 
 
-def test_only_the_four_link_arms_and_the_five_link_kinematic_arm_train_toward_the_critic_s_candidates():
+def test_only_the_four_and_five_link_kinematic_and_torque_arms_train_toward_the_critic_s_candidates():
     import dataclasses
 
     from arm_mj.run.config import default_agent_config
 
     for model, mode in (("four_link", "kinematic"), ("four_link", "torque"), ("some/dir/four_link.xml", "torque"),
-                        ("five_link", "kinematic"), ("my/five_link.xml", "kinematic")):
+                        ("five_link", "kinematic"), ("my/five_link.xml", "kinematic"), ("five_link", "torque")):
         assert default_agent_config(mode, model).search_candidates == 8, (model, mode)
     for model, mode in (("four_link", "position"), ("three_link", "torque"), ("two_link", "kinematic"),
-                        ("five_link", "torque"), ("five_link", "position"), ("six_link", "kinematic"),
+                        ("five_link", "position"), ("six_link", "kinematic"), ("six_link", "torque"),
                         (None, "torque")):
         assert default_agent_config(mode, model).search_candidates == 0, (model, mode)
     assert default_agent_config("torque", "four_link", search_candidates=0).search_candidates == 0  # the user's flag wins
@@ -275,10 +275,19 @@ def test_only_the_four_link_arms_and_the_five_link_kinematic_arm_train_toward_th
         assert default_agent_config("kinematic", model, random_repeat=0.0).random_repeat == 0.0, model
         assert dataclasses.replace(default_agent_config("kinematic", model), search_candidates=0, random_repeat=0.0) \
             == default_agent_config("kinematic"), model
-    for model, mode in (("four_link", "torque"), ("four_link", "position"), ("five_link", "torque"),
-                        ("six_link", "kinematic"), ("three_link", "kinematic"), (None, "kinematic")):
+    for model, mode in (("four_link", "torque"), ("four_link", "position"), ("five_link", "position"),
+                        ("six_link", "torque"), ("six_link", "kinematic"), ("three_link", "kinematic"),
+                        (None, "kinematic")):
         assert default_agent_config(mode, model).random_repeat == 0.0, (model, mode)
     assert dataclasses.replace(default_agent_config("torque", "four_link"), search_candidates=0) \
+        == default_agent_config("torque")
+    # The 5-link torque arm takes the 5-link kinematic arm's recipe, uniform exploring steps included,
+    # which no other dynamic arm has; the user's flags still win.
+    five_torque = default_agent_config("torque", "five_link")
+    assert (five_torque.search_candidates, five_torque.random_eps, five_torque.random_repeat) == (8, 0.1, 2.0)
+    assert default_agent_config("torque").random_eps == 0.0
+    assert default_agent_config("torque", "five_link", random_eps=0.0, random_repeat=0.0).random_eps == 0.0
+    assert dataclasses.replace(five_torque, search_candidates=0, random_eps=0.0, random_repeat=0.0) \
         == default_agent_config("torque")
     from benchmarks.sweep import Cell
 

@@ -79,7 +79,7 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # 600k. At the 600k plain budget: torque 92.8 / 92.6 / 90.2 %, kinematic 87.2 / 90.4 / 88.8 %
     # (the old defaults: 91.8 / 91.2 / 83.6 and 86.4 / 90.0 / 86.8; benchmarks/RESULTS.md, "0.18.0").
     # At 5 links one seed went opposite ways at 800k (kinematic 81.2 -> 84.4 %, torque 85.8 -> 82.8 %;
-    # RESULTS, "5 links with the option"), so the torque arm keeps its defaults.
+    # RESULTS, "5 links with the option"): the 5-link arms take it with held exploring steps (below).
     ("four_link", "torque"): {"search_candidates": 8},
     # The kinematic arm's uniform exploring steps (random_eps) are held for zeta(2)-distributed
     # durations (random_repeat). Seeds 0-2 at the 600k plain budget: 90.2 / 91.8 / 91.2 % on 500 goals
@@ -92,6 +92,13 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # neither and 85.4 / 80.4 / 83.2 (83.0) with the held actions alone: the best three-seed mean
     # measured at 5 links, though seed 2 loses 1.8 points (RESULTS, "0.23.0"). Still under 90 %.
     ("five_link", "kinematic"): {"search_candidates": 8, "random_repeat": 2.0},
+    # The 5-link torque arm with the 5-link kinematic arm's recipe, its uniform exploring steps
+    # included (the dynamic modes have none by default): seeds 0-2 at the 800k plain budget hold
+    # 88.8 / 92.8 / 88.6 % of 500 goals, mean 90.1, against 85.8 / 82.2 / 78.6 (mean 82.2) with
+    # the mode's defaults, and fail 35-37 of the 164 folded starts with far goals where DLS IK fails
+    # 47 (fp32, AMD EPYC Zen 3; benchmarks/RESULTS.md, "0.27.0"). The candidates alone cost seed 0
+    # 3.0 points (above); the held steps alone gave seeds 0 and 1 82.4 and 87.4 % (RESULTS, "0.24.0").
+    ("five_link", "torque"): {"search_candidates": 8, "random_eps": 0.1, "random_repeat": 2.0},
 }
 """DDPGConfig fields the plain command sets for one (arm, mode), over MODE_AGENT_DEFAULTS and under any the user gives"""
 
