@@ -48,7 +48,8 @@ class DDPGConfig:
     random_repeat: float = 0.0
     """exponent mu of the zeta distribution, P(k) ~ k^-mu, of how many steps each uniform exploring action
     is held (temporally-extended epsilon-greedy, Dabney et al., 2021; above 1; 0 = one step, HER's
-    random_eps). The 4-link kinematic arm's default: 91.1 % mean at 600k against 88.8 (RESULTS, "0.20.0")"""
+    random_eps). On in the plain command of the 4- and 5-link kinematic arms and the 5-link torque arm
+    (ARM_AGENT_DEFAULTS): at 4 links kinematic 91.1 % mean at 600k against 88.8 (RESULTS, "0.20.0")"""
     random_repeat_max: int = 20
     """the most steps a held uniform action lasts"""
     ou_theta: float = 0.15
