@@ -273,8 +273,17 @@ def test_only_the_four_and_five_link_kinematic_and_torque_arms_train_toward_the_
     for model in ("four_link", "five_link"):
         assert default_agent_config("kinematic", model).random_repeat == 2.0, model
         assert default_agent_config("kinematic", model, random_repeat=0.0).random_repeat == 0.0, model
-        assert dataclasses.replace(default_agent_config("kinematic", model), search_candidates=0, random_repeat=0.0) \
-            == default_agent_config("kinematic"), model
+    assert dataclasses.replace(default_agent_config("kinematic", "four_link"), search_candidates=0, random_repeat=0.0) \
+        == default_agent_config("kinematic")
+    # The 5-link kinematic arm alone explores with OU noise; the user's flag still wins.
+    assert default_agent_config("kinematic", "five_link").noise == "ou"
+    assert default_agent_config("kinematic", "my/five_link.xml").noise == "ou"
+    assert default_agent_config("kinematic", "five_link", noise="gaussian").noise == "gaussian"
+    for model, mode in (("five_link", "torque"), ("five_link", "position"), ("four_link", "kinematic"),
+                        ("six_link", "kinematic"), (None, "kinematic")):
+        assert default_agent_config(mode, model).noise == "gaussian", (model, mode)
+    assert dataclasses.replace(default_agent_config("kinematic", "five_link"), search_candidates=0,
+                               random_repeat=0.0, noise="gaussian") == default_agent_config("kinematic")
     for model, mode in (("four_link", "torque"), ("four_link", "position"), ("five_link", "position"),
                         ("six_link", "torque"), ("six_link", "kinematic"), ("three_link", "kinematic"),
                         (None, "kinematic")):

@@ -90,8 +90,13 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # The 5-link kinematic arm with the 4-link kinematic arm's two: seeds 0-2 at the 800k plain budget
     # hold 86.8 / 85.0 / 82.4 % of 500 goals, mean 84.7, against 81.2 / 81.0 / 84.2 (mean 82.1) with
     # neither and 85.4 / 80.4 / 83.2 (83.0) with the held actions alone: the best three-seed mean
-    # measured at 5 links, though seed 2 loses 1.8 points (RESULTS, "0.23.0"). Still under 90 %.
-    ("five_link", "kinematic"): {"search_candidates": 8, "random_repeat": 2.0},
+    # measured at 5 links, though seed 2 loses 1.8 points (RESULTS, "0.23.0"). Since 0.28.0 it explores
+    # with OU noise: its action is the joint speed, so Gaussian noise is white in speed while a way
+    # off a stop takes some 28 steps of one push; OU noise (theta 0.15) is correlated over about 7.
+    # Seeds 0-2 at 800k: 85.2 / 88.8 / 88.6 %, mean 87.5 against 84.7, and 0.17-1.19 exits from a
+    # reached goal per episode against 2.06-2.41 (fp32, AMD EPYC Zen 3; RESULTS, "0.27.0, fourth
+    # session"). Still under 90 %.
+    ("five_link", "kinematic"): {"search_candidates": 8, "random_repeat": 2.0, "noise": "ou"},
     # The 5-link torque arm with the 5-link kinematic arm's recipe, its uniform exploring steps
     # included (the dynamic modes have none by default): seeds 0-2 at the 800k plain budget hold
     # 88.8 / 92.8 / 88.6 % of 500 goals, mean 90.1, against 85.8 / 82.2 / 78.6 (mean 82.2) with
