@@ -229,41 +229,51 @@ class DDPG:
         self.critic_optim.step()
 
         if self.num_updates % cfg.policy_delay == 0:
-            if cfg.actor_lr_final is not None:
-                for group in self.actor_optim.param_groups:
-                    group["lr"] = self.actor_lr()
-            # The actor's gradient flows through the critic, but the critic's own weight
-            # gradients would be discarded: freezing them skips a third of that backward pass.
-            self.critic.requires_grad_(False)
-            with self._autocast():
-                pre_tanh = self.actor.net(obs)
-                action = self.actor.squash(pre_tanh)
-                actor_q = self.critic(obs, action).float()
-            actor_loss = -actor_q.mean()
-            action = action.float()
-            if cfg.saturation_l2 > 0:
-                over = (pre_tanh.float().abs() - cfg.saturation_knee).clamp(min=0.0)
-                actor_loss = actor_loss + cfg.saturation_l2 * over.pow(2).mean()
-            if cfg.search_candidates > 0:
-                actor_loss = actor_loss + cfg.search_weight * self._search_pull(obs, action, actor_q)
-            if cfg.action_l2 > 0:
-                # Pulls the policy towards zero where the critic is flat, so an arm
-                # whose zero action means "stay" stops chattering on the goal.
-                scaled = (action - self.actor.action_bias) / self.actor.action_scale
-                actor_loss = actor_loss + cfg.action_l2 * scaled.pow(2).mean()
-            self.actor_optim.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            self.critic.requires_grad_(True)
-            if cfg.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
-            self.actor_optim.step()
-            self._last_actor_loss = actor_loss.item()
+            self.actor_step(obs)
             self.soft_update(cfg.tau)
         self.num_updates += 1
 
         return {"critic_loss": critic_loss.item(),
                 "actor_loss": self._last_actor_loss,
                 "q_mean": q.mean().item()}
+
+    def actor_step(self, obs: torch.Tensor, lr: float | None = None) -> float:
+        """One Adam step of the actor on normalised states `obs` (B, obs_dim), at `lr` (None: the
+        rate of the config's schedule, `actor_lr`); returns its loss. The critic is left as it is.
+
+        The loss is DDPG's -Q(s, mu(s)) with the penalties the config sets: tanh saturation, the
+        pull toward the critic's pick of search_candidates uniform actions, and action_l2."""
+        cfg = self.config
+        if lr is not None or cfg.actor_lr_final is not None:
+            for group in self.actor_optim.param_groups:
+                group["lr"] = self.actor_lr() if lr is None else lr
+        # The actor's gradient flows through the critic, but the critic's own weight
+        # gradients would be discarded: freezing them skips a third of that backward pass.
+        self.critic.requires_grad_(False)
+        with self._autocast():
+            pre_tanh = self.actor.net(obs)
+            action = self.actor.squash(pre_tanh)
+            actor_q = self.critic(obs, action).float()
+        actor_loss = -actor_q.mean()
+        action = action.float()
+        if cfg.saturation_l2 > 0:
+            over = (pre_tanh.float().abs() - cfg.saturation_knee).clamp(min=0.0)
+            actor_loss = actor_loss + cfg.saturation_l2 * over.pow(2).mean()
+        if cfg.search_candidates > 0:
+            actor_loss = actor_loss + cfg.search_weight * self._search_pull(obs, action, actor_q)
+        if cfg.action_l2 > 0:
+            # Pulls the policy towards zero where the critic is flat, so an arm
+            # whose zero action means "stay" stops chattering on the goal.
+            scaled = (action - self.actor.action_bias) / self.actor.action_scale
+            actor_loss = actor_loss + cfg.action_l2 * scaled.pow(2).mean()
+        self.actor_optim.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.critic.requires_grad_(True)
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
+        self.actor_optim.step()
+        self._last_actor_loss = actor_loss.item()
+        return self._last_actor_loss
 
     @torch.no_grad()
     def critic_preferred(self, obs: torch.Tensor, base_q: torch.Tensor, candidates: torch.Tensor,
