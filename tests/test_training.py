@@ -282,8 +282,17 @@ def test_only_the_four_and_five_link_kinematic_and_torque_arms_train_toward_the_
     for model, mode in (("five_link", "torque"), ("five_link", "position"), ("four_link", "kinematic"),
                         ("six_link", "kinematic"), (None, "kinematic")):
         assert default_agent_config(mode, model).noise == "gaussian", (model, mode)
-    assert dataclasses.replace(default_agent_config("kinematic", "five_link"), search_candidates=0,
-                               random_repeat=0.0, noise="gaussian") == default_agent_config("kinematic")
+    # ... and alone discounts by 0.95, with the search margin doubled to match its larger returns.
+    five_kinematic = default_agent_config("kinematic", "five_link")
+    assert (five_kinematic.gamma, five_kinematic.search_margin) == (0.95, 0.6)
+    assert default_agent_config("kinematic", "my/five_link.xml").gamma == 0.95
+    assert default_agent_config("kinematic", "five_link", gamma=0.9).gamma == 0.9
+    for model, mode in (("five_link", "torque"), ("five_link", "position"), ("four_link", "kinematic"),
+                        ("six_link", "kinematic"), ("three_link", "kinematic"), (None, "kinematic")):
+        config = default_agent_config(mode, model)
+        assert (config.gamma, config.search_margin) == (0.9, 0.3), (model, mode)
+    assert dataclasses.replace(five_kinematic, search_candidates=0, random_repeat=0.0, noise="gaussian",
+                               gamma=0.9, search_margin=0.3) == default_agent_config("kinematic")
     for model, mode in (("four_link", "torque"), ("four_link", "position"), ("five_link", "position"),
                         ("six_link", "torque"), ("six_link", "kinematic"), ("three_link", "kinematic"),
                         (None, "kinematic")):
@@ -350,6 +359,7 @@ def test_generated_arms_train_100k_steps_per_link_beyond_the_first_200k_at_4_to_
 
     longer = {(name, mode): 200_000 * (n - 1) for n, name in ((4, "four_link"), (5, "five_link"), (6, "six_link"))
               for mode in ("kinematic", "torque")}
+    longer[("five_link", "kinematic")] = 1_200_000  # 300k per link: its curves still rose at 800k
     for n, name in ((4, "four_link"), (5, "five_link"), (6, "six_link"), (7, "seven_link"), (8, "eight_link")):
         for mode in ("kinematic", "position", "torque"):
             steps = longer.get((name, mode), 100_000 * (n - 1))
