@@ -17,8 +17,8 @@ def _generated_arm_steps(n: int, mode: str) -> int:
     kinematic seed 45.6 and 74.6 %; 500 goals, RESULTS "0.13.0" to "0.15.0"). The 4-link position
     arm keeps the rule: resumed to 600k it gained 0.7 points of mean (RESULTS "0.14.0"). 7 and 8
     links were not run that long. The 5-link kinematic arm trains 300,000 per link (1.2M): the
-    three gamma 0.95 seeds of its plain command (ARM_AGENT_DEFAULTS), resumed from 800k, gained 0.8 / 4.6 / 2.4 points (89.6 / 93.2 / 90.6 %,
-    mean 91.1 against 88.5; RESULTS "0.30.0")."""
+    three gamma 0.95 seeds of its plain command (ARM_AGENT_DEFAULTS), resumed from 800k, gained
+    0.8 / 4.6 / 2.4 points (89.6 / 93.2 / 90.6 %, mean 91.1 against 88.5; RESULTS "0.30.0")."""
     if (n, mode) == (5, "kinematic"):
         return 300_000 * (n - 1)
     per_link = 200_000 if n in (4, 5, 6) and mode in ("kinematic", "torque") else 100_000
