@@ -103,7 +103,8 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # returns are about twice as large) and trains 1.2M steps (_generated_arm_steps): on a quarter to
     # a third of its stuck goals the trap was worth more than the planned way out at gamma 0.9, and
     # on almost none at 0.95 (RESULTS, "0.28.0, sixth session"). Seeds 0-2 at 1.2M hold 89.6 / 93.2 /
-    # 90.6 % of 500 goals, mean 91.1, IQM [89.6, 93.2] (800k: 88.8 / 88.6 / 88.2; RESULTS, "0.30.0").
+    # 90.6 % of 500 goals, mean 91.1, IQM [89.6, 93.2] (800k: 88.8 / 88.6 / 88.2); the gamma 0.9
+    # command to 1.2M: 87.8 / 90.4 / 87.8, mean 88.7 (RESULTS, "0.30.0").
     ("five_link", "kinematic"): {"search_candidates": 8, "random_repeat": 2.0, "noise": "ou",
                                  "gamma": 0.95, "search_margin": 0.6},
     # The 5-link torque arm with the 5-link kinematic arm's recipe, its uniform exploring steps
