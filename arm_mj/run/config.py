@@ -16,11 +16,7 @@ def _generated_arm_steps(n: int, mode: str) -> int:
     73.8 / 73.2 % at 400k, 82.1 / 82.2 % at 800k; 6 links: torque 48.8 % at 500k, 72.8 % at 1M, one
     kinematic seed 45.6 and 74.6 %; 500 goals, RESULTS "0.13.0" to "0.15.0"). The 4-link position
     arm keeps the rule: resumed to 600k it gained 0.7 points of mean (RESULTS "0.14.0"). 7 and 8
-    links were not run that long. The 5-link kinematic arm trains 300,000 per link (1.2M): the
-    three gamma 0.95 seeds of its plain command (ARM_AGENT_DEFAULTS), resumed from 800k, gained
-    0.8 / 4.6 / 2.4 points (89.6 / 93.2 / 90.6 %, mean 91.1 against 88.5; RESULTS "0.30.0")."""
-    if (n, mode) == (5, "kinematic"):
-        return 300_000 * (n - 1)
+    links were not run that long."""
     per_link = 200_000 if n in (4, 5, 6) and mode in ("kinematic", "torque") else 100_000
     return per_link * (n - 1)
 
@@ -35,6 +31,10 @@ DEFAULT_STEPS = {
     **{(f"{word}_link", mode): _generated_arm_steps(n, mode)
        for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
        for mode in ("kinematic", "position", "torque")},
+    # 300k per link: the three gamma 0.95 seeds of its plain command (ARM_AGENT_DEFAULTS), resumed
+    # from 800k, gained 0.8 / 4.6 / 2.4 points (89.6 / 93.2 / 90.6 %, mean 91.1 against 88.5;
+    # benchmarks/RESULTS.md, "0.30.0").
+    ("five_link", "kinematic"): 1_200_000,
 }
 """the budget the plain command trains for (benchmarks/RESULTS.md has what each reaches; the 2- and
 3-link curves were still rising at 0.4.0's 40k and 100k, and the faster update of 0.5.0 pays for more);
@@ -100,7 +100,7 @@ ARM_AGENT_DEFAULTS: dict[tuple[str, str], dict] = {
     # Seeds 0-2 at 800k: 85.2 / 88.8 / 88.6 %, mean 87.5 against 84.7, and 0.17-1.19 exits from a
     # reached goal per episode against 2.06-2.41 (fp32, AMD EPYC Zen 3; RESULTS, "0.27.0, fourth
     # session"). Still under 90 %. Since 0.30.0 it discounts by 0.95 (search margin 0.6, as the
-    # returns are about twice as large) and trains 1.2M steps (_generated_arm_steps): on a quarter to
+    # returns are about twice as large) and trains 1.2M steps (DEFAULT_STEPS): on a quarter to
     # a third of its stuck goals the trap was worth more than the planned way out at gamma 0.9, and
     # on almost none at 0.95 (RESULTS, "0.28.0, sixth session"). Seeds 0-2 at 1.2M hold 89.6 / 93.2 /
     # 90.6 % of 500 goals, mean 91.1, IQM [89.6, 93.2] (800k: 88.8 / 88.6 / 88.2); the gamma 0.9
