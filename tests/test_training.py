@@ -354,17 +354,17 @@ def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
 
 
-def test_generated_arms_train_100k_steps_per_link_beyond_the_first_200k_at_4_to_6_links_kinematic_and_torque():
+def test_generated_arms_train_200k_steps_per_link_beyond_the_first_kinematic_and_torque_100k_position():
     from arm_mj.run.config import TrainConfig
 
-    longer = {(name, mode): 200_000 * (n - 1) for n, name in ((4, "four_link"), (5, "five_link"), (6, "six_link"))
-              for mode in ("kinematic", "torque")}
-    longer[("five_link", "kinematic")] = 1_200_000  # 300k per link: its curves still rose at 800k
-    for n, name in ((4, "four_link"), (5, "five_link"), (6, "six_link"), (7, "seven_link"), (8, "eight_link")):
-        for mode in ("kinematic", "position", "torque"):
-            steps = longer.get((name, mode), 100_000 * (n - 1))
+    arms = ((4, "four_link"), (5, "five_link"), (6, "six_link"), (7, "seven_link"), (8, "eight_link"))
+    for n, name in arms:
+        for mode, per_link in (("kinematic", 200_000), ("torque", 200_000), ("position", 100_000)):
+            steps = 1_200_000 if (name, mode) == ("five_link", "kinematic") else per_link * (n - 1)  # its own: 300k per link
             resolved = TrainConfig(model=name, mode=mode).resolved()
             assert (resolved.total_steps, resolved.eval_every) == (steps, steps // 10), (name, mode)
+    assert TrainConfig(model="seven_link", mode="torque").resolved().total_steps == 1_200_000
+    assert TrainConfig(model="eight_link", mode="kinematic").resolved().total_steps == 1_400_000
     assert TrainConfig(model="three_link", mode="torque").resolved().total_steps == 150_000  # hand-made: its own
 
 

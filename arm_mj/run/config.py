@@ -10,14 +10,17 @@ from pathlib import Path
 from agents import DDPGConfig
 
 def _generated_arm_steps(n: int, mode: str) -> int:
-    """The plain budget of a generated n-link arm: 100,000 steps per link beyond the first, and
-    200,000 for the 4- to 6-link kinematic and torque arms, whose curves still rose at the 100k rule
-    and level off by twice it (4 links: 84.2 / 84.3 % mean at 300k, 87.7 / 88.9 % at 600k; 5 links:
-    73.8 / 73.2 % at 400k, 82.1 / 82.2 % at 800k; 6 links: torque 48.8 % at 500k, 72.8 % at 1M, one
-    kinematic seed 45.6 and 74.6 %; 500 goals, RESULTS "0.13.0" to "0.15.0"). The 4-link position
-    arm keeps the rule: resumed to 600k it gained 0.7 points of mean (RESULTS "0.14.0"). 7 and 8
-    links were not run that long."""
-    per_link = 200_000 if n in (4, 5, 6) and mode in ("kinematic", "torque") else 100_000
+    """The plain budget of a generated n-link arm: 200,000 steps per link beyond the first for the
+    kinematic and torque arms. At 4 to 6 links their curves still rose at 100,000 per link and level
+    off by twice it (4 links: 84.2 / 84.3 % mean at 300k, 87.7 / 88.9 % at 600k; 5 links: 73.8 /
+    73.2 % at 400k, 82.1 / 82.2 % at 800k; 6 links: torque 48.8 % at 500k, 72.8 % at 1M, one
+    kinematic seed 45.6 and 74.6 %; 500 goals, RESULTS "0.13.0" to "0.15.0"). At 7 links the 100k
+    rule stopped short too: the kinematic seed 0 went 59 -> 76 -> 77 % of 100 goals over its last
+    120k; the torque seed 0 held 57-70 % from 420k (63 % at 600k), level within 100 goals' noise,
+    and takes the same rule, to be checked at 1.2M (RESULTS "0.31.0"). 8 links follow it, not yet
+    measured that long. The position arms keep 100,000 per link: the 4-link one, resumed to 600k,
+    gained 0.7 points of mean (RESULTS "0.14.0")."""
+    per_link = 200_000 if mode in ("kinematic", "torque") else 100_000
     return per_link * (n - 1)
 
 
