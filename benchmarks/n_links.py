@@ -24,23 +24,19 @@ from pathlib import Path
 
 import numpy as np
 
+from arm_mj.env.generate import model_name
 from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
                               write_table)
 from benchmarks.joint_space_plan import planned_policy
 
-WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight"}
 QUICK_STEPS, QUICK_EPISODES = 2_000, 5
-
-
-def model(n: int) -> str:
-    return f"{WORDS[n]}_link"
 
 
 def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
     budget = QUICK_STEPS if quick else None  # None: the plain command's budget for that n and mode (arm_mj.run.config.DEFAULT_STEPS)
     episodes = QUICK_EPISODES if quick else 100
     # Seed-major: a sweep stopped early has every row's first seed before any row's second.
-    return [Cell(model(n), mode, seed, budget, eval_episodes=episodes, label=f"{n} links {mode}")
+    return [Cell(model_name(n), mode, seed, budget, eval_episodes=episodes, label=f"{n} links {mode}")
             for seed in range(seeds) for n in links for mode in modes]
 
 
@@ -87,7 +83,7 @@ def reference_rows(links, modes, episodes: int) -> list[dict]:
     rows = []
     for n in links:
         for mode in modes:
-            env = make_env(model(n), mode)
+            env = make_env(model_name(n), mode)
             for reference, policy in REFERENCES.items():
                 summary, _ = evaluate(env, policy(env), episodes)
                 rows.append({"row": f"{n} links {mode}", "links": n, "mode": mode, "reference": reference,

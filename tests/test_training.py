@@ -357,14 +357,17 @@ def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_
 def test_generated_arms_train_200k_steps_per_link_beyond_the_first_kinematic_and_torque_100k_position():
     from arm_mj.run.config import TrainConfig
 
-    arms = ((4, "four_link"), (5, "five_link"), (6, "six_link"), (7, "seven_link"), (8, "eight_link"))
-    for n, name in arms:
-        for mode, per_link in (("kinematic", 200_000), ("torque", 200_000), ("position", 100_000)):
-            steps = 1_200_000 if (name, mode) == ("five_link", "kinematic") else per_link * (n - 1)  # its own: 300k per link
+    budgets = {  # kinematic, position, torque
+        "four_link": (600_000, 300_000, 600_000),
+        "five_link": (1_200_000, 400_000, 800_000),  # kinematic: its own, 300k per link
+        "six_link": (1_000_000, 500_000, 1_000_000),
+        "seven_link": (1_200_000, 600_000, 1_200_000),
+        "eight_link": (1_400_000, 700_000, 1_400_000),
+    }
+    for name, steps in budgets.items():
+        for mode, wanted in zip(("kinematic", "position", "torque"), steps):
             resolved = TrainConfig(model=name, mode=mode).resolved()
-            assert (resolved.total_steps, resolved.eval_every) == (steps, steps // 10), (name, mode)
-    assert TrainConfig(model="seven_link", mode="torque").resolved().total_steps == 1_200_000
-    assert TrainConfig(model="eight_link", mode="kinematic").resolved().total_steps == 1_400_000
+            assert (resolved.total_steps, resolved.eval_every) == (wanted, wanted // 10), (name, mode)
     assert TrainConfig(model="three_link", mode="torque").resolved().total_steps == 150_000  # hand-made: its own
 
 

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from agents import DDPGConfig
+from arm_mj.env.generate import MAX_LINKS, model_name
 
 def _generated_arm_steps(n: int, mode: str) -> int:
     """The plain budget of a generated n-link arm: 200,000 steps per link beyond the first for the
@@ -15,10 +16,10 @@ def _generated_arm_steps(n: int, mode: str) -> int:
     off by twice it (4 links: 84.2 / 84.3 % mean at 300k, 87.7 / 88.9 % at 600k; 5 links: 73.8 /
     73.2 % at 400k, 82.1 / 82.2 % at 800k; 6 links: torque 48.8 % at 500k, 72.8 % at 1M, one
     kinematic seed 45.6 and 74.6 %; 500 goals, RESULTS "0.13.0" to "0.15.0"). At 7 links the 100k
-    rule stopped short too: the kinematic seed 0 went 59 -> 76 -> 77 % of 100 goals over its last
-    120k; the torque seed 0 held 57-70 % from 420k (63 % at 600k), level within 100 goals' noise,
-    and takes the same rule, to be checked at 1.2M (RESULTS "0.31.0"). 8 links follow it, not yet
-    measured that long. The position arms keep 100,000 per link: the 4-link one, resumed to 600k,
+    rule looked short too: the kinematic seed 0 went 59 -> 76 -> 77 % of 100 goals over its last
+    120k; the torque seed 0 held 57-70 % from 420k (63 % at 600k), level within 100 goals' noise.
+    Both take the rule, to be checked on 500 goals at 1.2M (RESULTS "0.31.0"). 8 links follow it,
+    not yet measured that long. The position arms keep 100,000 per link: the 4-link one, resumed to 600k,
     gained 0.7 points of mean (RESULTS "0.14.0")."""
     per_link = 200_000 if mode in ("kinematic", "torque") else 100_000
     return per_link * (n - 1)
@@ -31,9 +32,8 @@ DEFAULT_STEPS = {
     ("three_link", "kinematic"): 250_000,
     ("three_link", "position"): 150_000,
     ("three_link", "torque"): 150_000,
-    **{(f"{word}_link", mode): _generated_arm_steps(n, mode)
-       for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
-       for mode in ("kinematic", "position", "torque")},
+    **{(model_name(n), mode): _generated_arm_steps(n, mode)
+       for n in range(4, MAX_LINKS + 1) for mode in ("kinematic", "position", "torque")},
     # 300k per link: the three gamma 0.95 seeds of its plain command (ARM_AGENT_DEFAULTS), resumed
     # from 800k, gained 0.8 / 4.6 / 2.4 points (89.6 / 93.2 / 90.6 %, mean 91.1 against 88.5;
     # benchmarks/RESULTS.md, "0.30.0").
