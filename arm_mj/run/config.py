@@ -17,8 +17,9 @@ def _generated_arm_steps(n: int, mode: str) -> int:
     kinematic seed 45.6 and 74.6 %; 500 goals, RESULTS "0.13.0" to "0.15.0"). At 7 links the 100k
     rule looked short too: the kinematic seed 0 went 59 -> 76 -> 77 % of 100 goals over its last
     120k; the torque seed 0 held 57-70 % from 420k (63 % at 600k), level within 100 goals' noise.
-    Both take the rule, to be checked on 500 goals at 1.2M (RESULTS "0.31.0"). 8 links follow it,
-    not yet measured that long. The position arms keep 100,000 per link: the 4-link one, resumed to 600k,
+    Both take the rule, and 500 goals at 1.2M bear it out: seed 0, trained to 600k then resumed to
+    1.2M (bf16, Zen 4), went from 70.4 to 84.6 % (kinematic) and 42.4 to 71.6 % (torque; RESULTS
+    "0.31.0, tenth session"). 8 links follow it, not yet measured that long. The position arms keep 100,000 per link: the 4-link one, resumed to 600k,
     gained 0.7 points of mean (RESULTS "0.14.0")."""
     per_link = 200_000 if mode in ("kinematic", "torque") else 100_000
     return per_link * (n - 1)
