@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from agents import DDPGConfig
+from arm_mj.env.registration import LINKS as ARM_LINKS
 
 def _generated_arm_steps(n: int, mode: str) -> int:
     """The plain budget of a generated n-link arm: 200,000 steps per link beyond the first for the
@@ -32,10 +33,9 @@ DEFAULT_STEPS = {
     ("three_link", "kinematic"): 250_000,
     ("three_link", "position"): 150_000,
     ("three_link", "torque"): 150_000,
-    # Spelled here, not from arm_mj.env.generate.model_name: that module imports mujoco, which reads
+    # The registry's names, not arm_mj.env.generate's: that module imports mujoco, which reads
     # MUJOCO_GL at import, and the CLIs parse their flags before any GL is chosen.
-    **{(f"{word}_link", mode): _generated_arm_steps(n, mode)
-       for n, word in ((4, "four"), (5, "five"), (6, "six"), (7, "seven"), (8, "eight"))
+    **{(model, mode): _generated_arm_steps(n, mode) for model, n in ARM_LINKS.items() if n >= 4
        for mode in ("kinematic", "position", "torque")},
     # 300k per link: the three gamma 0.95 seeds of its plain command (ARM_AGENT_DEFAULTS), resumed
     # from 800k, gained 0.8 / 4.6 / 2.4 points (89.6 / 93.2 / 90.6 %, mean 91.1 against 88.5;
