@@ -14,14 +14,16 @@ def _generated_arm_steps(n: int, mode: str) -> int:
     """The plain budget of a generated n-link arm: 200,000 steps per link beyond the first for the
     kinematic and torque arms. At 4 to 6 links their curves still rose at 100,000 per link and level
     off by twice it (4 links: 84.2 / 84.3 % mean at 300k, 87.7 / 88.9 % at 600k; 5 links: 73.8 /
-    73.2 % at 400k, 82.1 / 82.2 % at 800k; 6 links: torque 48.8 % at 500k, 72.8 % at 1M, one
-    kinematic seed 45.6 and 74.6 %; 500 goals, RESULTS "0.13.0" to "0.15.0"). At 7 links the 100k
+    73.2 % at 400k, 82.1 / 82.2 % at 800k; 6 links: torque 48.8 % at 500k, 72.8 % at 1M; 500
+    goals, RESULTS "0.13.0" to "0.15.0"; kinematic, three seeds in bf16, an interquartile mean of
+    47.6 % at 500k and 71.9 % at 1M, RESULTS "0.31.0, eleventh session"). At 7 links the 100k
     rule looked short too: the kinematic seed 0 went 59 -> 76 -> 77 % of 100 goals over its last
     120k; the torque seed 0 held 57-70 % from 420k (63 % at 600k), level within 100 goals' noise.
-    Both take the rule, and 500 goals at 1.2M bear it out: seed 0, trained to 600k then resumed to
-    1.2M (bf16, Zen 4), went from 70.4 to 84.6 % (kinematic) and 42.4 to 71.6 % (torque; RESULTS
-    "0.31.0, tenth session"). 8 links follow it, not yet measured that long. The position arms keep 100,000 per link: the 4-link one, resumed to 600k,
-    gained 0.7 points of mean (RESULTS "0.14.0")."""
+    Both take the rule, and 500 goals at 1.2M bear it out on three seeds, each trained to 600k then
+    resumed to 1.2M (bf16, Zen 4): the interquartile mean went from 50.4 to 72.7 % (kinematic) and
+    from 27.6 to 69.7 % (torque; RESULTS "0.31.0", tenth and eleventh sessions). 8 links follow it.
+    The position arms keep 100,000 per link: the 4-link one, resumed to 600k, gained 0.7 points of
+    mean (RESULTS "0.14.0")."""
     per_link = 200_000 if mode in ("kinematic", "torque") else 100_000
     return per_link * (n - 1)
 
