@@ -160,6 +160,7 @@ def plot(table: list[dict], reference: list[dict], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     def reference_rows_of(name, mode):
         return [r for r in reference if r["mode"] == mode and r["reference"] == name]
@@ -189,6 +190,7 @@ def plot(table: list[dict], reference: list[dict], path: Path) -> None:
                    title="success: IQM over seeds, 95% stratified bootstrap")
     steps_ax.set(xlabel="links", ylabel="median steps to success", title="steps to success (hold included)")
     for ax in (success_ax, steps_ax):
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))  # link counts
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
