@@ -22,8 +22,9 @@ def _generated_arm_steps(n: int, mode: str) -> int:
     Both take the rule, and 500 goals at 1.2M bear it out on three seeds, each trained to 600k then
     resumed to 1.2M (bf16, Zen 4): the interquartile mean went from 50.4 to 72.7 % (kinematic) and
     from 27.6 to 69.7 % (torque; RESULTS "0.31.0", tenth and eleventh sessions). 8 links follow it:
-    seed 0 went from 13.0 to 55.6 % (kinematic, still rising at 1.4M) and from 24.6 to 66.8 %
-    (torque) between 700k and 1.4M (RESULTS "0.31.0, twelfth session").
+    three seeds between 700k and 1.4M went from an interquartile mean of 23.9 to 61.8 %
+    (kinematic, two still rising at 1.4M) and from 14.9 to 55.2 % (torque; RESULTS "0.31.0",
+    twelfth and thirteenth sessions).
     The position arms keep 100,000 per link: the 4-link one, resumed to 600k, gained 0.7 points of
     mean (RESULTS "0.14.0")."""
     per_link = 200_000 if mode in ("kinematic", "torque") else 100_000
