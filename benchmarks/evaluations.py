@@ -6,7 +6,8 @@ the interquartile mean with rliable's stratified bootstrap interval.
 Each EVAL.json is what `python -m arm_mj.evaluate --checkpoint RUN --episodes N --out EVAL.json`
 wrote: runs trained outside a sweep (resumed, stopped over, on several machines) are scored
 this way, and this prints the table a sweep would. Files of one arm, mode, goal mode and goal
-count form a row; give one training budget's files at a time. Printed per file: success,
+count form a row; give one training budget's files at a time (a file records neither the
+run's seed nor its steps, so a row takes every file of its arm and mode). Printed per file: success,
 median steps to success, the failures split as `arm_mj.evaluate` counts them (never reached,
 reached and not held, a joint on its stop at the end), the reached share, goal exits per
 episode and the mean final distance. `--figure` draws success and median steps to success
