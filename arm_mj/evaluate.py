@@ -1,6 +1,7 @@
 """Evaluate a trained checkpoint on the held-out goals.
 
     python -m arm_mj.evaluate --checkpoint runs/two_link-kinematic-random-s0 [--episodes 100] [--out eval.json]
+    python -m arm_mj.evaluate --checkpoint RUN --set validation   # the goals hyperparameters are chosen on
     python -m arm_mj.evaluate --checkpoint RUN --critic-search 64   # the greedy action, or a better one the critic finds
 
 Success is the hold rule met before the time limit. Prints and writes JSON.
@@ -22,6 +23,9 @@ def main(argv=None) -> int:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True, help="checkpoint.pt or its run directory")
     parser.add_argument("--episodes", type=positive_int, default=100, help="held-out goals (default 100)")
+    parser.add_argument("--set", dest="goal_set", choices=("test", "validation"), default="test",
+                        help="goal set: test, the one figures are reported on (default), or validation, the one "
+                             "training evaluates on and hyperparameters are chosen on")
     parser.add_argument("--out", help="JSON file to write (default: <run dir>/evaluation.json)")
     parser.add_argument("--critic-search", type=non_negative_int, default=0, metavar="K",
                         help="act with the greedy action unless the critic values one of K uniform random actions "
@@ -49,11 +53,12 @@ def main(argv=None) -> int:
         policy = CriticSearchPolicy(policy.agent, args.critic_search, args.search_margin)
         acting = f"critic search: {args.critic_search} candidates, margin {args.search_margin}"
     # 100 envs in lockstep, one batched actor forward per step: the same episodes as one env at a time.
-    evaluator = HeldOutEvaluator(env, args.episodes, lambda: make_env(cfg.model, cfg.mode, **cfg.env_kwargs()))
+    evaluator = HeldOutEvaluator(env, args.episodes, lambda: make_env(cfg.model, cfg.mode, **cfg.env_kwargs()),
+                                 goal_set=args.goal_set)
     summary, results = evaluator.run(policy)
     evaluator.close()
     summary = {"checkpoint": str(args.checkpoint), "model": cfg.model, "mode": cfg.mode,
-               "goal_mode": cfg.goal_mode, "policy": acting, **summary}
+               "goal_mode": cfg.goal_mode, "goal_set": args.goal_set, "policy": acting, **summary}
     # Printed first: a write that fails must not lose the evaluation.
     print(json.dumps(summary, indent=2), flush=True)
     try:

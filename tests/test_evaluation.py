@@ -116,3 +116,27 @@ def test_lockstep_episodes_are_the_one_at_a_time_episodes(mode):
     assert evaluator(Batched(), step=0) == summarize(one_by_one)
     assert len(evaluator._spare_envs) == 4
     evaluator.close()
+
+
+def test_validation_and_test_goal_sets_are_disjoint():
+    from arm_mj.env.gym_env import make_env
+    from arm_mj.run.heldout import GOAL_SETS, MAX_EPISODES, goal_set_seed
+
+    validation, test = goal_set_seed("validation"), goal_set_seed("test")
+    assert set(GOAL_SETS) == {"validation", "test"}
+    assert validation + MAX_EPISODES <= test  # every validation seed below every test seed
+    env = make_env("three_link", "torque")
+    # goal and start pose both live in the first observation
+    goals = {name: [tuple(np.round(env.reset(seed=seed + i)[0], 12)) for i in range(50)]
+             for name, seed in GOAL_SETS.items()}
+    assert not set(goals["validation"]) & set(goals["test"])
+    with pytest.raises(ValueError, match="goal set must be one of"):
+        goal_set_seed("train")
+
+
+def test_evaluator_replays_its_goal_set():
+    from arm_mj.run.heldout import VALIDATION_SEED, HeldOutEvaluator
+
+    env = ScriptedEnv([True] * 4, success=True)
+    HeldOutEvaluator(env, 3, goal_set="validation").run(lambda obs: np.zeros(2))
+    assert env.seeds == [VALIDATION_SEED, VALIDATION_SEED + 1, VALIDATION_SEED + 2]

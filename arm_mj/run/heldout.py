@@ -8,7 +8,25 @@ import numpy as np
 from arm_mj.env.rollout import EpisodeResult, run_episode, run_episodes
 
 EVAL_SEED = 2_000_000_000
-"""episode i of the held-out set is reset(seed=EVAL_SEED + i); training seeds stay far below"""
+"""episode i of the test set is reset(seed=EVAL_SEED + i); training seeds stay far below"""
+
+VALIDATION_SEED = 1_000_000_000
+"""episode i of the validation set is reset(seed=VALIDATION_SEED + i)"""
+
+GOAL_SETS = {"validation": VALIDATION_SEED, "test": EVAL_SEED}
+"""the held-out goal sets by name and their first reset seed: hyperparameters are chosen on
+validation, figures are reported on test; the two stay disjoint up to MAX_EPISODES episodes each"""
+
+MAX_EPISODES = VALIDATION_SEED
+"""the most episodes a goal set holds, so that validation's seeds never reach test's"""
+
+
+def goal_set_seed(goal_set: str) -> int:
+    """The first reset seed of the named goal set."""
+    try:
+        return GOAL_SETS[goal_set]
+    except KeyError:
+        raise ValueError(f"goal set must be one of {', '.join(GOAL_SETS)}, got {goal_set!r}") from None
 
 EVAL_FIELDS = ("success_rate", "median_steps_to_success", "mean_final_distance", "mean_return")
 """the summary values a training run writes to eval.csv"""
@@ -48,7 +66,7 @@ def evaluate_batched(envs, batch_policy, episodes: int = 100, seed: int = EVAL_S
 
 
 class HeldOutEvaluator:
-    """The training loop's evaluator for an arm: the held-out set on its own env.
+    """An arm's evaluator: a held-out goal set (`goal_set`, validation or test) on its own env.
 
     With `make_env` (a factory of more envs like `env`) and a policy that has a
     `batch` method, the episodes run `width` at a time, one batched actor forward
@@ -59,8 +77,11 @@ class HeldOutEvaluator:
 
     fields = EVAL_FIELDS
 
-    def __init__(self, env, episodes: int = 100, make_env=None, width: int = 100):
+    def __init__(self, env, episodes: int = 100, make_env=None, width: int = 100, goal_set: str = "test"):
+        if not 1 <= episodes <= MAX_EPISODES:
+            raise ValueError(f"episodes must be between 1 and {MAX_EPISODES:,}, got {episodes!r}")
         self.env, self.episodes = env, episodes
+        self.goal_set, self.seed = goal_set, goal_set_seed(goal_set)
         self.make_env, self.width = make_env, max(1, min(width, episodes))
         self._spare_envs: list = []
 
@@ -72,10 +93,10 @@ class HeldOutEvaluator:
         """(summary, per-episode results) of the held-out set."""
         batch = getattr(policy, "batch", None)
         if self.make_env is None or batch is None:
-            return evaluate(self.env, policy, self.episodes)
+            return evaluate(self.env, policy, self.episodes, self.seed)
         while len(self._spare_envs) < self.width - 1:
             self._spare_envs.append(self.make_env())
-        return evaluate_batched([self.env, *self._spare_envs], batch, self.episodes)
+        return evaluate_batched([self.env, *self._spare_envs], batch, self.episodes, self.seed)
 
     def state_dict(self) -> dict:
         return {}

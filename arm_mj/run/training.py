@@ -16,7 +16,7 @@ from arm_mj.env.gym_env import make_env, make_vector_env
 from arm_mj.env.models import load_arm
 from arm_mj.run import checkpoint, plots
 from arm_mj.run.config import TrainConfig
-from arm_mj.run.heldout import EVAL_SEED, HeldOutEvaluator
+from arm_mj.run.heldout import HeldOutEvaluator
 from arm_mj.run.policy import check_same_model
 from arm_mj.run.loop import RunMismatchError, RunResult, Schedule, train_agent
 
@@ -28,15 +28,15 @@ the others define the run"""
 class VideoEvaluator(HeldOutEvaluator):
     """The held-out evaluation, and a short clip of the greedy policy into videos/ after each one."""
 
-    def __init__(self, env, episodes: int, video_dir: Path, make_env=None):
-        super().__init__(env, episodes, make_env)
+    def __init__(self, env, episodes: int, video_dir: Path, make_env=None, goal_set: str = "validation"):
+        super().__init__(env, episodes, make_env, goal_set=goal_set)
         self.video_dir = video_dir
 
     def __call__(self, policy, step: int) -> dict:
         from arm_mj.render.recording import write_policy_video
 
         summary = super().__call__(policy, step)
-        write_policy_video(self.env, policy, self.video_dir / f"eval_{step:08d}.mp4", seed=EVAL_SEED)
+        write_policy_video(self.env, policy, self.video_dir / f"eval_{step:08d}.mp4", seed=self.seed)
         return summary
 
 
@@ -103,7 +103,7 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
     else:
         env_factory = functools.partial(make_vector_env, cfg.model, cfg.mode, cfg.num_envs, **cfg.train_env_kwargs())
     evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos", make_single_env) if cfg.video
-                 else HeldOutEvaluator(eval_env, cfg.eval_episodes, make_single_env))
+                 else HeldOutEvaluator(eval_env, cfg.eval_episodes, make_single_env, goal_set="validation"))
     try:
         result = train_agent(
             env_factory, agent_cfg, evaluator, run_dir,
