@@ -1,4 +1,5 @@
-"""DDPG hyperparameters: one dataclass, every field documented right under it."""
+"""The learner's hyperparameters: one dataclass, every field documented right under it. The
+defaults are what the plain command trains every arm and mode with."""
 from __future__ import annotations
 
 import ast
@@ -14,16 +15,17 @@ from typing import Any, Tuple
 @dataclass
 class DDPGConfig:
     gamma: float = 0.9
-    """discount factor; 0.9 keeps gamma^51, the value a 51-step hold gives up by ending the episode, negligible"""
+    """discount factor; at 0.9, gamma^51, what a 51-step hold gives up by ending the episode, is negligible"""
     tau: float = 0.01
     """target smoothing coefficient: target = tau * online + (1 - tau) * target"""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor"""
     critic_lr: float = 1e-3
     """Adam learning rate of the critic"""
-    actor_lr_final: float | None = None
-    """actor learning rate reached after actor_lr_decay_updates (None: no decay)"""
-    actor_lr_decay_updates: int = 0
+    actor_lr_final: float | None = 1e-4
+    """actor learning rate reached after actor_lr_decay_updates (None: no decay); an actor that keeps
+    chasing a critic flat on the goal chatters off it"""
+    actor_lr_decay_updates: int = 3_750
     """updates over which the actor learning rate moves linearly from actor_lr to actor_lr_final"""
     batch_size: int = 4096
     """minibatch size sampled from the replay buffer per update"""
@@ -43,13 +45,13 @@ class DDPGConfig:
     """noise calls over which sigma decays linearly to noise_sigma_final (0 = no decay)"""
     noise_sigma_final: float = 0.05
     """exploration noise std after the decay"""
-    random_eps: float = 0.0
-    """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's random_eps"""
-    random_repeat: float = 0.0
+    random_eps: float = 0.1
+    """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's
+    random_eps: Gaussian noise around an action saturated against a joint's stop never tries the other side"""
+    random_repeat: float = 2.0
     """exponent mu of the zeta distribution, P(k) ~ k^-mu, of how many steps each uniform exploring action
     is held (temporally-extended epsilon-greedy, Dabney et al., 2021; above 1; 0 = one step, HER's
-    random_eps). On in the plain command of the 4- and 5-link kinematic arms and the 5-link torque arm
-    (ARM_AGENT_DEFAULTS): at 4 links kinematic 91.1 % mean at 600k against 88.8 (RESULTS, "0.20.0")"""
+    random_eps): a way off a stop takes many steps of one push"""
     random_repeat_max: int = 20
     """the most steps a held uniform action lasts"""
     ou_theta: float = 0.15
@@ -70,26 +72,27 @@ class DDPGConfig:
     obs_norm: bool = True
     """standardise observations with running statistics of the sampled batches"""
     bootstrap_terminations: bool = False
-    """bootstrap through terminations as well (the seeds never masked done: a bug, kept for comparison)"""
+    """research switch: bootstrap through terminations as well, as the seeds' code did (a bug, kept to
+    reproduce it)"""
     weight_decay: float = 0.0
     """L2 weight decay of the critic optimiser"""
     grad_clip: float = 0.0
     """max gradient norm for actor and critic (0 = off)"""
     action_l2: float = 0.0
-    """weight of mean((action / half range)^2) added to the actor loss (0 = off), as in HER's action_l2"""
-    saturation_l2: float = 0.0
+    """research switch: weight of mean((action / half range)^2) added to the actor loss (0 = off), as in
+    HER's action_l2"""
+    saturation_l2: float = 1.0
     """weight of mean(relu(|u| - saturation_knee)^2) on the actor's pre-tanh outputs u, added to its loss (0 = off):
     an action saturated far into tanh's tails gets no gradient from the critic (tanh'(11) is 1e-9), so a policy
     that flips between full actions on and off the goal stays there although its critic prefers another action"""
     saturation_knee: float = 4.0
     """pre-tanh magnitude past which saturation_l2 pulls back: at 4, tanh = 0.9993 of the full action and
-    tanh' = 1.3e-3, so full actions stay free; at 2 (0.10.0), 0.96 and 0.07, where the 3-link torque arm scored
-    3 points less (benchmarks/RESULTS.md, "0.11.0")"""
-    search_candidates: int = 0
+    tanh' = 1.3e-3, so full actions stay free"""
+    search_candidates: int = 8
     """uniform random actions the critic scores at each of search_states states of an actor update (0 = off,
     DDPG's actor loss alone): where its best beats the actor's own action by over search_margin, the actor is also
-    pulled towards it by search_weight * |mu(s) - a|^2. An option, not DDPG: the actor's gradient only moves it
-    near its own action, and a joint pressed on its stop needs one far from it (benchmarks/RESULTS.md, "0.17.0")"""
+    pulled towards it by search_weight * |mu(s) - a|^2, since the actor's gradient only moves it near its own
+    action and a joint pressed on its stop needs one far from it"""
     search_states: int = 1024
     """states of each actor update's batch (its first rows, a random sample) that search_candidates scores"""
     search_margin: float = 0.3
@@ -104,10 +107,8 @@ class DDPGConfig:
     her_horizon: int = 50
     """how many transitions ahead, within the episode, a hindsight goal is drawn from"""
     chain_angles: int = 0
-    """links of a planar chain whose end points open the observation (the arm's): cos and sin of its joint angles,
-    computed from those points, are appended to the networks' input (agents/features.py; 0 = off, the observation
-    alone). An option, not DDPG: the points give a joint's nearness to its stop only through products of
-    coordinates"""
+    """research switch: links of a planar chain whose end points open the observation; cos and sin of its joint
+    angles, computed from those points, are appended to the networks' input (agents/features.py; 0 = off)"""
     bf16: bool | None = None
     """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX or AVX512-BF16, a CUDA GPU)"""
 

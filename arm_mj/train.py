@@ -3,11 +3,13 @@
     python -m arm_mj.train --model three_link.xml [--mode torque] [--total-steps N] [--seed S]
     python -m arm_mj.train --resume runs/two_link-kinematic-random-s0
 
+    python -m arm_mj.train --model my_arm.xml --mode torque --print-config   # what it would train with
+
 Every field of TrainConfig and of the agent's DDPGConfig is an option
-(--gamma, --batch-size, --actor-hidden 512 64, ...). The defaults shown are
-DDPGConfig's; the plain command sets some fields over them by mode and arm
-(arm_mj.run.config: AGENT_DEFAULTS, MODE_AGENT_DEFAULTS, ARM_AGENT_DEFAULTS),
-and a run prints the config it trains with.
+(--gamma, --batch-size, --actor-hidden 512 64, ...). The agent defaults shown
+are what every arm and mode trains with; the budget is 50,000 steps per joint
+beyond the first (arm_mj.run.config.default_steps). A run prints the config it
+trains with.
 """
 
 from __future__ import annotations
@@ -65,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="continue a run from its last checkpoint; --total-steps extends it, and --device, "
                              "--eval-every, --checkpoint-every and --video may change")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--print-config", action="store_true",
+                        help="print the run and agent configs this command resolves to (budget, run directory, "
+                             "every agent field) and exit without training")
     _add_dataclass_options(parser, TrainConfig, "run")
     _add_dataclass_options(parser, DDPGConfig, "agent (DDPG)")
     return parser
@@ -99,9 +104,12 @@ def main(argv=None) -> int:
         from arm_mj.run.rundir import check_fresh
 
         train_cfg = TrainConfig(**run_changes)
-        agent_cfg = default_agent_config(train_cfg.mode, train_cfg.model, **agent_changes)
+        agent_cfg = default_agent_config(**agent_changes)
+        load_arm(train_cfg.model, train_cfg.mode)  # a bad model file is reported before anything starts
         resolved = train_cfg.resolved()
-        load_arm(resolved.model, resolved.mode)  # a bad model file is reported before anything starts
+        if args.print_config:
+            print(json.dumps({"run": dataclasses.asdict(resolved), "agent": agent_cfg.to_dict()}, indent=2))
+            return 0
         check_fresh(Path(resolved.out))
         print(f"training {resolved.model} ({resolved.mode}, {resolved.goal_mode} goals) for "
               f"{resolved.total_steps:,} steps, seed {resolved.seed}, into {resolved.out}")
