@@ -135,11 +135,10 @@ class DDPGConfig:
 
     @classmethod
     def as_written(cls, d: dict[str, Any]) -> dict[str, Any]:
-        """A stored config `d` with each field it lacks as the learner that wrote it had it: a field
-        added later counts as its default, which keeps what the learner did before it existed. The
-        one default changed since its field was added: a config with the saturation penalty on and no
-        saturation_knee was written while the knee was fixed at 2 (0.7.0 to 0.9.x)."""
-        filled = {**cls().to_dict(), **d}
+        """A stored config `d` with each field it lacks as the learner that wrote it had it: off, for
+        the default learner's additions (ADDITIONS), else the default; a penalty stored without its
+        knee was written while the knee was fixed at 2."""
+        filled = {**cls().to_dict(), **{k: v for k, v in ADDITIONS.items() if k not in d}, **d}
         if "saturation_knee" not in d and filled["saturation_l2"] > 0:
             filled["saturation_knee"] = 2.0
         return filled
@@ -156,6 +155,12 @@ class DDPGConfig:
             left = f"{f.name} = {getattr(self, f.name)!r}"
             lines.append(f"{left:<32}  # {helps.get(f.name, '')}".rstrip(" #"))
         return "\n".join(lines)
+
+
+ADDITIONS = {"actor_lr_final": None, "actor_lr_decay_updates": 0, "saturation_l2": 0.0, "random_eps": 0.0,
+             "random_repeat": 0.0, "search_candidates": 0, "her_fraction": 0.0}
+"""the default learner's additions to DDPG, each field at its off value: DDPGConfig(**ADDITIONS) is DDPG
+(Lillicrap et al., 2016) with this project's networks, batch and replay ratio, for ablations and unit tests"""
 
 
 @lru_cache(maxsize=None)

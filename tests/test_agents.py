@@ -487,7 +487,7 @@ def test_random_eps_replaces_that_share_of_exploring_actions_with_uniform_ones()
     np.testing.assert_allclose(acts.mean(0), (LOW + HIGH) / 2, atol=0.03 * span.max())
     np.testing.assert_allclose(acts.std(0), span / np.sqrt(12), rtol=0.05)
 
-    quarter = make_agent(random_eps=0.25, noise="none")
+    quarter = make_agent(random_eps=0.25, random_repeat=0.0, noise="none")
     greedy = quarter.act(obs, explore=False)
     acts = np.array([quarter.act(obs, explore=True) for _ in range(4000)])
     replaced = np.any(acts != greedy, axis=1).mean()
@@ -642,15 +642,26 @@ def test_a_stored_config_without_a_newer_field_matches_its_default():
 def test_a_stored_penalty_without_a_knee_was_written_with_the_knee_at_2():
     from arm_mj.run.loop import config_changes
 
-    old = DDPGConfig().to_dict()
-    del old["saturation_knee"]  # written before 0.10.0 added the field
+    old = DDPGConfig(saturation_l2=0.0).to_dict()
+    del old["saturation_knee"]  # written before the field existed
     assert DDPGConfig.from_dict(old).saturation_knee == 4.0  # the penalty off: the knee does nothing
-    assert config_changes(old, DDPGConfig().to_dict()) == []
-    penalised = {**old, "saturation_l2": 1.0}  # 0.7.0's --saturation-l2, its knee fixed at 2
+    assert config_changes(old, DDPGConfig(saturation_l2=0.0).to_dict()) == []
+    penalised = {**old, "saturation_l2": 1.0}  # a penalty from when its knee was fixed at 2
     assert DDPGConfig.from_dict(penalised).saturation_knee == 2.0
     assert config_changes(penalised, DDPGConfig(saturation_l2=1.0, saturation_knee=2.0).to_dict()) == []
     assert config_changes(penalised, DDPGConfig(saturation_l2=1.0).to_dict()) == ["saturation_knee"]
     assert DDPGConfig.from_dict({**penalised, "saturation_knee": 4.0}).saturation_knee == 4.0
+
+
+def test_a_stored_config_without_an_addition_had_it_off():
+    from agents.config import ADDITIONS
+
+    stored = DDPGConfig(**ADDITIONS).to_dict()
+    for name in ADDITIONS:
+        del stored[name]  # written before the additions existed
+    assert DDPGConfig.from_dict(stored) == DDPGConfig(**ADDITIONS)
+    assert DDPGConfig.from_dict(DDPGConfig().to_dict()) == DDPGConfig()  # a stored field is kept as it is
+    assert DDPGConfig(**ADDITIONS) != DDPGConfig()
 
 
 def test_twin_critic_target_is_the_smaller_target_value_and_both_critics_learn():

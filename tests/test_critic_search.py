@@ -98,14 +98,14 @@ def test_the_actor_update_pulls_towards_a_candidate_only_where_the_critic_prefer
     assert agent._search_pull(obs, action, actor_q).item() == 0.0
 
 
-def test_search_is_off_by_default_and_its_updates_replay_from_a_checkpoint():
+def test_search_is_on_by_default_and_its_updates_replay_from_a_checkpoint():
     from agents.buffer import ReplayBatch
 
     rng = np.random.default_rng(0)
     batch = ReplayBatch(rng.normal(size=(64, 5)).astype(np.float32), rng.uniform(-1, 1, (64, 2)).astype(np.float32),
                         rng.normal(size=64).astype(np.float32), rng.normal(size=(64, 5)).astype(np.float32),
                         np.zeros(64, bool), np.zeros(64, bool))
-    assert DDPGConfig().search_candidates == 0
+    assert DDPGConfig().search_candidates == 8
 
     def trained(agent, updates):
         for _ in range(updates):
@@ -122,5 +122,6 @@ def test_search_is_off_by_default_and_its_updates_replay_from_a_checkpoint():
     for a, b in zip(straight.actor.parameters(), resumed.actor.parameters()):
         assert torch.equal(a, b)
     plain = trained(DDPG(5, np.array([-1.0, -1.0]), np.array([1.0, 1.0]),
-                         DDPGConfig(actor_hidden=(16,), critic_hidden=(16,), batch_size=64), device="cpu", seed=1), 6)
+                         DDPGConfig(actor_hidden=(16,), critic_hidden=(16,), batch_size=64, search_candidates=0),
+                         device="cpu", seed=1), 6)
     assert not all(torch.equal(a, b) for a, b in zip(straight.actor.parameters(), plain.actor.parameters()))

@@ -10,7 +10,8 @@ OBS = np.zeros((6, 5), dtype=np.float32)
 
 
 def _agent(**fields) -> DDPG:
-    cfg = DDPGConfig(actor_hidden=(8,), critic_hidden=(8,), batch_size=16, noise="none", **fields)
+    cfg = DDPGConfig(**{"actor_hidden": (8,), "critic_hidden": (8,), "batch_size": 16, "noise": "none",
+                        "random_repeat": 0.0, **fields})
     return DDPG(5, -np.ones(3), np.ones(3), cfg, device="cpu", seed=4)
 
 
@@ -107,7 +108,7 @@ def test_a_state_dict_saved_before_the_first_exploring_step_loads():
 @pytest.mark.parametrize("fields,message", [
     ({"random_eps": 0.1, "random_repeat": 1.0}, "random_repeat must be 0 .off. or a zeta exponent above 1"),
     ({"random_eps": 0.1, "random_repeat": -2.0}, "random_repeat must be 0 .off. or a zeta exponent above 1"),
-    ({"random_repeat": 2.0}, "give random_eps above 0"),
+    ({"random_eps": 0.0, "random_repeat": 2.0}, "give random_eps above 0"),
     ({"random_eps": 0.1, "random_repeat": 2.0, "random_repeat_max": 0}, "random_repeat_max must be positive"),
 ])
 def test_bad_settings_are_refused(fields, message):
