@@ -78,9 +78,6 @@ class DDPGConfig:
     """L2 weight decay of the critic optimiser"""
     grad_clip: float = 0.0
     """max gradient norm for actor and critic (0 = off)"""
-    action_l2: float = 0.0
-    """research switch: weight of mean((action / half range)^2) added to the actor loss (0 = off), as in
-    HER's action_l2"""
     saturation_l2: float = 1.0
     """weight of mean(relu(|u| - saturation_knee)^2) on the actor's pre-tanh outputs u, added to its loss (0 = off):
     an action saturated far into tanh's tails gets no gradient from the critic (tanh'(11) is 1e-9), so a policy
@@ -106,9 +103,6 @@ class DDPGConfig:
     the training loop's goal relabeler (the arm_mj task gives one)"""
     her_horizon: int = 50
     """how many transitions ahead, within the episode, a hindsight goal is drawn from"""
-    chain_angles: int = 0
-    """research switch: links of a planar chain whose end points open the observation; cos and sin of its joint
-    angles, computed from those points, are appended to the networks' input (agents/features.py; 0 = off)"""
     bf16: bool | None = None
     """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX or AVX512-BF16, a CUDA GPU)"""
 
@@ -138,6 +132,11 @@ class DDPGConfig:
         """A stored config `d` with each field it lacks as the learner that wrote it had it: off, for
         the default learner's additions (ADDITIONS), else the default; a penalty stored without its
         knee was written while the knee was fixed at 2."""
+        d = dict(d)
+        for name, off in REMOVED.items():
+            if name in d and d.pop(name) != off:
+                raise ValueError(f"this config was written with {name}, a research switch the learner no longer "
+                                 f"has; train it again, or load it with the version that wrote it")
         filled = {**cls().to_dict(), **{k: v for k, v in ADDITIONS.items() if k not in d}, **d}
         if "saturation_knee" not in d and filled["saturation_l2"] > 0:
             filled["saturation_knee"] = 2.0
@@ -156,6 +155,10 @@ class DDPGConfig:
             lines.append(f"{left:<32}  # {helps.get(f.name, '')}".rstrip(" #"))
         return "\n".join(lines)
 
+
+REMOVED = {"action_l2": 0.0, "chain_angles": 0}
+"""research switches the learner no longer has, each with its off value: a stored config with them off
+loads as if they never existed"""
 
 ADDITIONS = {"actor_lr_final": None, "actor_lr_decay_updates": 0, "saturation_l2": 0.0, "random_eps": 0.0,
              "random_repeat": 0.0, "search_candidates": 0, "her_fraction": 0.0}
@@ -190,10 +193,10 @@ _RANGES = {
 _POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "search_states", "her_horizon",
              "random_repeat_max")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
-                 "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2",
-                 "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight", "chain_angles")
+                 "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip",
+                 "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay", "n_step", "search_candidates", "search_states", "chain_angles", "her_horizon",
+             "policy_delay", "n_step", "search_candidates", "search_states", "her_horizon",
              "random_repeat_max")
 
 

@@ -9,7 +9,6 @@ import torch.nn.functional as F
 
 from .buffer import ReplayBatch
 from .config import DDPGConfig
-from .features import chain_angles
 from .networks import Actor, Critic, ObsNormalizer
 from .noise import HeldUniform, make_noise
 from .rng import get_rng_state, set_rng_state
@@ -57,10 +56,7 @@ class DDPG:
         self.action_high = np.asarray(action_high, dtype=np.float32).reshape(-1)
         self.act_dim = self.action_low.size
         self.obs_dim = int(obs_dim)
-        if 2 * cfg.chain_angles > self.obs_dim:
-            raise ValueError(f"chain_angles = {cfg.chain_angles} needs {2 * cfg.chain_angles} observation values "
-                             f"for the chain's points, but the observation has {self.obs_dim}: give the arm's link count")
-        net_in = self.obs_dim + 2 * cfg.chain_angles
+        net_in = self.obs_dim
 
         # Weights are drawn from a private seed inside fork_rng, so the same seed
         # gives the same networks without disturbing the caller's global torch RNG.
@@ -179,12 +175,8 @@ class DDPG:
         return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16)
 
     def _norm(self, obs: torch.Tensor) -> torch.Tensor:
-        """The networks' input from raw observations: standardised where obs_norm is on, with the
-        chain's joint-angle features after it where chain_angles is."""
-        inputs = self.obs_norm(obs) if self.config.obs_norm else obs
-        if self.config.chain_angles:
-            inputs = torch.cat([inputs, chain_angles(obs, self.config.chain_angles)], dim=-1)
-        return inputs
+        """The networks' input from raw observations: standardised where obs_norm is on."""
+        return self.obs_norm(obs) if self.config.obs_norm else obs
 
     @torch.no_grad()
     def td_target(self, batch: ReplayBatch) -> torch.Tensor:
@@ -241,8 +233,8 @@ class DDPG:
         """One Adam step of the actor on normalised states `obs` (B, obs_dim), at `lr` (None: the
         rate of the config's schedule, `actor_lr`); returns its loss. The critic is left as it is.
 
-        The loss is DDPG's -Q(s, mu(s)) with the penalties the config sets: tanh saturation, the
-        pull toward the critic's pick of search_candidates uniform actions, and action_l2."""
+        The loss is DDPG's -Q(s, mu(s)) with the penalties the config sets: tanh saturation and the
+        pull toward the critic's pick of search_candidates uniform actions."""
         cfg = self.config
         if lr is not None or cfg.actor_lr_final is not None:
             for group in self.actor_optim.param_groups:
@@ -261,11 +253,6 @@ class DDPG:
             actor_loss = actor_loss + cfg.saturation_l2 * over.pow(2).mean()
         if cfg.search_candidates > 0:
             actor_loss = actor_loss + cfg.search_weight * self._search_pull(obs, action, actor_q)
-        if cfg.action_l2 > 0:
-            # Pulls the policy towards zero where the critic is flat, so an arm
-            # whose zero action means "stay" stops chattering on the goal.
-            scaled = (action - self.actor.action_bias) / self.actor.action_scale
-            actor_loss = actor_loss + cfg.action_l2 * scaled.pow(2).mean()
         self.actor_optim.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.critic.requires_grad_(True)

@@ -451,34 +451,6 @@ def _flat_critic_agent(**overrides):
     return agent
 
 
-def _scaled_actions(agent, obs):
-    with torch.no_grad():
-        a = agent.actor(torch.from_numpy(obs))
-        return ((a - agent.actor.action_bias) / agent.actor.action_scale).numpy()
-
-
-def test_action_l2_is_added_to_the_actor_loss_and_pulls_actions_to_the_centre():
-    batch = random_batch()
-    agent = _flat_critic_agent(action_l2=0.5)
-    before = _scaled_actions(agent, batch.obs)
-    info = agent.update(batch)
-    # Q is identically 0, so the actor loss is the penalty alone, on the pre-step actor.
-    assert info["actor_loss"] == pytest.approx(0.5 * float(np.mean(before ** 2)), rel=1e-5)
-    for _ in range(50):
-        agent.update(batch)
-    after = _scaled_actions(agent, batch.obs)
-    assert np.mean(after ** 2) < 0.5 * np.mean(before ** 2)
-
-
-def test_action_l2_off_leaves_a_flat_critic_s_actor_unchanged():
-    batch = random_batch()
-    agent = _flat_critic_agent()
-    before = _scaled_actions(agent, batch.obs)
-    info = agent.update(batch)
-    assert info["actor_loss"] == 0.0
-    np.testing.assert_array_equal(_scaled_actions(agent, batch.obs), before)
-
-
 def test_random_eps_replaces_that_share_of_exploring_actions_with_uniform_ones():
     obs = np.zeros(OBS_DIM, np.float32)
     everywhere = make_agent(random_eps=1.0, noise="none")
@@ -651,6 +623,13 @@ def test_a_stored_penalty_without_a_knee_was_written_with_the_knee_at_2():
     assert config_changes(penalised, DDPGConfig(saturation_l2=1.0, saturation_knee=2.0).to_dict()) == []
     assert config_changes(penalised, DDPGConfig(saturation_l2=1.0).to_dict()) == ["saturation_knee"]
     assert DDPGConfig.from_dict({**penalised, "saturation_knee": 4.0}).saturation_knee == 4.0
+
+
+def test_a_stored_config_with_a_removed_switch_loads_only_where_it_was_off():
+    stored = DDPGConfig().to_dict()
+    assert DDPGConfig.from_dict({**stored, "action_l2": 0.0, "chain_angles": 0}) == DDPGConfig()
+    with pytest.raises(ValueError, match="written with chain_angles, a research switch"):
+        DDPGConfig.from_dict({**stored, "chain_angles": 3})
 
 
 def test_a_stored_config_without_an_addition_had_it_off():
