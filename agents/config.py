@@ -122,7 +122,7 @@ class DDPGConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "DDPGConfig":
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
+        unknown = sorted(set(d) - known - set(REMOVED))
         if unknown:
             raise ValueError(f"unknown {cls.__name__} keys: {', '.join(unknown)}")
         return cls(**cls.as_written(d))
