@@ -18,12 +18,12 @@ against the number of links for the bundled arms (two_link ... eight_link), as
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.failure_starts import read_evaluation
-from benchmarks.sweep import iqm_interval
+from benchmarks.sweep.table import iqm_interval
 
 SETTING = ("model", "mode", "goal_mode", "episodes")
 """what the files of one row share"""
@@ -31,6 +31,22 @@ FIGURES = ("success_rate", "median_steps_to_success", "mean_final_distance", "re
            "mean_exits_after_reach", "failures_never_reached", "failures_reached_not_held",
            "failures_ended_at_joint_limit")
 """what a row per file prints; every `arm_mj.evaluate --out` file has them"""
+
+
+def read_evaluation(path) -> dict:
+    """One `arm_mj.evaluate --out` file, or an exit naming what is wrong with it."""
+    fix = "give files written by `python -m arm_mj.evaluate --checkpoint RUN --out FILE`"
+    try:
+        report = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise SystemExit(f"{path}: no such file; {fix}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise SystemExit(f"{path} is not a readable JSON file ({error}); {fix}") from None
+    needed = ("model", "mode", "goal_mode", "episodes", "episodes_detail")
+    missing = [k for k in needed if not isinstance(report, dict) or k not in report]
+    if missing:
+        raise SystemExit(f"{path} has no {', '.join(missing)}: it is not an evaluation with its episodes; {fix}")
+    return report
 
 
 def read_rows(paths) -> dict[tuple, dict[str, dict]]:

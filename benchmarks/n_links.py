@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from arm_mj.env.generate import model_name
+from arm_mj.reference import REFERENCES
 from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
                               write_table)
-from benchmarks.joint_space_plan import planned_policy
 
 QUICK_STEPS, QUICK_EPISODES = 2_000, 5
 
@@ -38,42 +38,6 @@ def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
     # Seed-major: a sweep stopped early has every row's first seed before any row's second.
     return [Cell(model_name(n), mode, seed, budget, eval_episodes=episodes, label=f"{n} links {mode}")
             for seed in range(seeds) for n in links for mode in modes]
-
-
-def dls_policy(env, damping: float = 0.02, posture_gain: float = 0.1):
-    """Damped least-squares IK on the env's own physics: the joint motion that moves the
-    finger straight at the goal, Δq = Jᵀ(JJᵀ + λ²I)⁻¹ Δx, plus a null-space pull of the
-    inner joints toward straight (away from their stops), as a rate command.
-
-    The rates are scaled down together to the action bound; the torque arm gets the
-    command whose steady speed is that rate (full command: 1.5 rad/s, assets/README.md)."""
-    unwrapped = env.unwrapped
-    physics, task = unwrapped.physics, unwrapped.task
-    dt, mode = physics.control_dt, physics.mode
-    top_speed = 1.0 if mode != "torque" else 1.5
-
-    def act(_observation):
-        after_base = physics.joint_points()  # elbow, ..., finger, relative to the base
-        points = np.vstack([np.zeros(2), after_base[:-1]])  # each joint's axis
-        finger, goal = after_base[-1], physics.target()
-        error = goal - finger
-        jacobian = np.stack([-(finger[1] - points[:, 1]), finger[0] - points[:, 0]])  # 2 x n, z cross r
-        inverse = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + damping**2 * np.eye(2))
-        step = inverse @ error
-        posture = -posture_gain * physics.joint_angles()
-        posture[0] = 0.0  # the shoulder has no stop to keep away from
-        step = step + (np.eye(task.n) - inverse @ jacobian) @ posture
-        rates = step / dt
-        rates /= max(1.0, np.abs(rates).max() / top_speed)
-        return (rates / top_speed).astype(np.float32)
-
-    return act
-
-
-REFERENCES = {"DLS IK": dls_policy, "planned pose": planned_policy}
-"""the analytic references, each through the same env: the finger straight at the goal (which
-joint stops can trap, as they trap a learned policy), and a planned pose reached straight
-through joint space (which they cannot: what is reachable at all, benchmarks/joint_space_plan.py)"""
 
 
 def reference_rows(links, modes, episodes: int) -> list[dict]:

@@ -1,4 +1,4 @@
-"""benchmarks/actor_polish: more actor steps against a trained run's frozen critic."""
+"""benchmarks.probes.actor_polish: more actor steps against a trained run's frozen critic."""
 
 import json
 import os
@@ -34,7 +34,7 @@ def _agent(run):
 
 
 def test_polish_moves_the_actor_and_nothing_else(tiny_run):
-    from benchmarks.actor_polish import polish
+    from benchmarks.probes.actor_polish import polish
 
     agent, state = _agent(tiny_run)
     before = {name: {k: v.clone() for k, v in net.state_dict().items()}
@@ -54,7 +54,7 @@ def test_polish_moves_the_actor_and_nothing_else(tiny_run):
 
 def test_no_updates_gives_back_the_runs_own_evaluation_and_leaves_the_checkpoint(tiny_run, tmp_path, capsys):
     from arm_mj import evaluate
-    from benchmarks import actor_polish
+    from benchmarks.probes import actor_polish
 
     saved = (tiny_run / "checkpoint.pt").read_bytes()
     assert actor_polish.main(["--checkpoint", str(tiny_run), "--updates", "0", "--episodes", "3"]) == 0
@@ -70,7 +70,7 @@ def test_no_updates_gives_back_the_runs_own_evaluation_and_leaves_the_checkpoint
 
 
 def test_a_bad_rate_is_refused_by_name(tiny_run, capsys):
-    from benchmarks import actor_polish
+    from benchmarks.probes import actor_polish
 
     with pytest.raises(SystemExit) as exit_info:
         actor_polish.main(["--checkpoint", str(tiny_run), "--lr", "0"])

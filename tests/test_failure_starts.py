@@ -1,4 +1,4 @@
-"""benchmarks.failure_starts: held-out failures split by the pose each episode starts from."""
+"""benchmarks.probes.failure_starts: held-out failures split by the pose each episode starts from."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ import pytest
 from arm_mj.env.gym_env import make_env
 from arm_mj.env.kinematic import forward_kinematics
 from arm_mj.run.heldout import EVAL_SEED
-from benchmarks import failure_starts
+from benchmarks.probes import failure_starts
 
 
 def _evaluation(path, failed, model="three_link", mode="kinematic"):

@@ -1,4 +1,4 @@
-"""The planned-pose reference of benchmarks/n_links.py: its poses reach the goal inside the
+"""The planned-pose reference of arm_mj.reference: its poses reach the goal inside the
 joint limits, it picks the pose soonest reached, and through the env it holds goals that
 trap the finger-straight-at-the-goal reference on a joint stop."""
 
@@ -11,8 +11,8 @@ from arm_mj.env.gym_env import make_env
 from arm_mj.env.kinematic import forward_kinematics
 from arm_mj.env.models import load_arm
 from arm_mj.run.heldout import evaluate
-from benchmarks.joint_space_plan import STOP_MARGIN, TOLERANCE, joint_moves, plan, planned_policy, solve_poses
-from benchmarks.n_links import dls_policy, reference_markdown, reference_rows
+from arm_mj.reference import STOP_MARGIN, TOLERANCE, dls_policy, joint_moves, plan, planned_policy, solve_poses
+from benchmarks.n_links import reference_markdown, reference_rows
 
 
 def test_solved_poses_put_the_finger_on_the_goal_inside_the_stops():
@@ -127,3 +127,15 @@ def test_the_figure_draws_both_references_beside_the_learners(tmp_path):
     assert success["planned pose torque"] == [100.0, 100.0, 100.0] and success["DLS IK torque"] == [100.0, 96.0, 92.0]
     assert (tmp_path / "n.png").stat().st_size > 10_000
     plt.close(figure)
+
+
+def test_the_probe_prints_both_references_and_the_trapped_goals_the_plan_holds(capsys):
+    from benchmarks.probes import joint_space_plan
+
+    summaries, trapped, held = joint_space_plan.compare("two_link", "kinematic", 3)
+    assert list(summaries) == ["DLS IK", "planned pose"] and summaries["planned pose"]["success_rate"] == 1.0
+    assert 0 <= held <= trapped <= 3
+    assert joint_space_plan.main(["--model", "two_link", "--mode", "kinematic", "--episodes", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "| planned pose | 100.0% |" in out
+    assert f"the planned pose holds {held} of the {trapped} goals DLS IK misses with a joint on its stop" in out

@@ -1,7 +1,7 @@
-"""benchmarks/kernel_bits.py: the digests that tell whether two machines compute the learner alike."""
+"""benchmarks.probes.kernel_bits: the digests that tell whether two machines compute the learner alike."""
 import re
 
-from benchmarks import kernel_bits
+from benchmarks.probes import kernel_bits
 
 
 def test_the_digests_are_the_same_twice_on_one_machine_and_name_the_update():

@@ -1,4 +1,4 @@
-"""benchmarks/stuck_joints: the actor and critic at the states where a policy presses a joint on its stop."""
+"""benchmarks.probes.stuck_joints: the actor and critic at the states where a policy presses a joint on its stop."""
 
 import os
 import subprocess
@@ -15,7 +15,7 @@ from arm_mj.run.heldout import EVAL_SEED
 @pytest.mark.parametrize("mode", ["kinematic", "torque"])
 def test_an_actor_saturated_on_the_elbow_is_reported_pressing_it_into_its_stop(mode):
     from arm_mj.env.gym_env import make_env
-    from benchmarks.stuck_joints import stuck_joints
+    from benchmarks.probes.stuck_joints import stuck_joints
 
     env = make_env("two_link", mode)
     try:
@@ -58,7 +58,7 @@ def test_an_actor_saturated_on_the_elbow_is_reported_pressing_it_into_its_stop(m
 
 
 def test_the_cli_reads_a_checkpoint_and_prints_a_row_per_stuck_joint(tmp_path, capsys):
-    from benchmarks import stuck_joints
+    from benchmarks.probes import stuck_joints
 
     out = tmp_path / "run"
     tiny = ["--actor-hidden", "32", "--critic-hidden", "32", "--batch-size", "32", "--learning-starts", "100",

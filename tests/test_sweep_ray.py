@@ -17,13 +17,13 @@ import torch
 from benchmarks.sweep import (
     BackendError,
     Cell,
-    _run_cell,
+    train_cell,
     add_backend_arguments,
     check_backend_arguments,
     run_cells,
     run_cells_from_args,
 )
-from benchmarks.sweep_ray import INSTALL
+from benchmarks.sweep.ray_backend import INSTALL
 
 TINY_AGENT = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 50))
 CELLS = [Cell("two_link", "kinematic", seed, total_steps=400, agent=TINY_AGENT, eval_episodes=2) for seed in (0, 1)]
@@ -126,7 +126,7 @@ def _killed_after_first_checkpoint(item):
             os.kill(os.getpid(), signal.SIGKILL)
 
         checkpoint.save = save_then_die
-    return _run_cell(item)
+    return train_cell(item)
 
 
 def test_a_killed_cell_is_retried_and_resumes_from_its_checkpoint(ray_session, tmp_path):
@@ -190,7 +190,7 @@ def test_backend_options_name_where_the_cells_go_and_refuse_what_does_not_fit(tm
         assert stop.value.code == 2 and named in capsys.readouterr().err
     # run_cells_from_args hands the options to run_cells as they were given.
     seen = {}
-    monkeypatch.setattr("benchmarks.sweep.run_cells", lambda *a, **kw: seen.update(args=a, kwargs=kw))
-    run_cells_from_args(CELLS, args, worker=_run_cell)
-    assert seen["args"] == (CELLS, str(storage), 3, _run_cell)
+    monkeypatch.setattr("benchmarks.sweep.options.run_cells", lambda *a, **kw: seen.update(args=a, kwargs=kw))
+    run_cells_from_args(CELLS, args, worker=train_cell)
+    assert seen["args"] == (CELLS, str(storage), 3, train_cell)
     assert seen["kwargs"] == {"backend": "local", "address": None, "gpus_per_cell": 0.0}

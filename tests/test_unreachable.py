@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from arm_mj.env.gym_env import make_env
-from benchmarks.unreachable import analyse, pointing_policy
+from benchmarks.probes.unreachable import analyse, pointing_policy
 
 
 @pytest.fixture

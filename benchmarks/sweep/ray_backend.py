@@ -1,5 +1,5 @@
-"""The Ray back-end of benchmarks.sweep: each cell a Ray task, on a cluster or on a Ray
-started for the sweep. Imported only for --backend ray, so nothing else needs Ray.
+"""The Ray back-end of the sweep: each cell a Ray task, on a cluster or on a Ray started
+for the sweep. Ray itself is imported only for --backend ray, so nothing else needs it.
 
 A task asks for the one CPU a cell trains on (and the GPUs it was given), so Ray packs
 the cluster. A task whose worker died (killed, out of memory, its node lost) is run
@@ -13,7 +13,7 @@ import contextlib
 import os
 import socket
 
-from benchmarks.sweep import BackendError, Tally, _attempt
+from benchmarks.sweep.cells import BackendError, Tally, attempt
 
 MAX_RETRIES = 3
 """times Ray runs a cell again after its worker died"""
@@ -86,7 +86,7 @@ def _attempt_on_ray(worker, item):
         # Ray leaves CUDA_VISIBLE_DEVICES alone for a task that asked for no GPU: hidden here,
         # or a cell whose learner picks cuda when it sees one would take a GPU given to another.
         os.environ["CUDA_VISIBLE_DEVICES"] = ""
-    return _attempt(worker, item)
+    return attempt(worker, item)
 
 
 def _capacity(ray, gpus_per_cell: float) -> int:

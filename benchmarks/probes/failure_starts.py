@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
 from arm_mj.run.heldout import EVAL_SEED
+from benchmarks.evaluations import read_evaluation
 
 FOLDED_REACH = 0.4
 """a start is folded when its finger lies within this share of the arm's reach R of the base"""
@@ -72,22 +72,6 @@ def held_out_starts(model: str, mode: str, goal_mode: str, episodes: int) -> Sta
     return Starts(np.array(reach), np.array(curled), np.array(goal_radius), arm_reach)
 
 
-def read_evaluation(path) -> dict:
-    """One `arm_mj.evaluate --out` file, or an exit naming what is wrong with it."""
-    fix = "give files written by `python -m arm_mj.evaluate --checkpoint RUN --out FILE`"
-    try:
-        report = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise SystemExit(f"{path}: no such file; {fix}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise SystemExit(f"{path} is not a readable JSON file ({error}); {fix}") from None
-    needed = ("model", "mode", "goal_mode", "episodes", "episodes_detail")
-    missing = [k for k in needed if not isinstance(report, dict) or k not in report]
-    if missing:
-        raise SystemExit(f"{path} has no {', '.join(missing)}: it is not an evaluation with its episodes; {fix}")
-    return report
-
-
 def read_failures(paths) -> tuple[dict, dict[str, np.ndarray]]:
     """The shared (model, mode, goal_mode, episodes) of the evaluations and each one's failed episodes."""
     failures, setting = {}, None
@@ -106,7 +90,7 @@ def read_failures(paths) -> tuple[dict, dict[str, np.ndarray]]:
 def dls_failures(setting: dict) -> np.ndarray:
     from arm_mj.env.gym_env import make_env
     from arm_mj.run.heldout import evaluate
-    from benchmarks.n_links import dls_policy
+    from arm_mj.reference import dls_policy
 
     env = make_env(setting["model"], setting["mode"], goal_mode=setting["goal_mode"])
     try:

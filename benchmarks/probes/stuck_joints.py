@@ -84,7 +84,7 @@ def stuck_joints(agent, env, episodes: int, gammas=()) -> list[StuckJoint]:
     """The stuck joints of `agent`'s greedy policy over the first `episodes` held-out goals of
     `env`; each also compares the two episodes' returns at every discount in `gammas`."""
     from arm_mj.env.rollout import run_episode
-    from benchmarks.joint_space_plan import planned_policy
+    from arm_mj.reference import planned_policy
 
     physics, gamma = env.unwrapped.physics, agent.config.gamma
     plan = planned_policy(env)

@@ -1,6 +1,6 @@
 """Whether this machine computes the learner's numbers bit for bit as another does.
 
-    python -m benchmarks.kernel_bits
+    python -m benchmarks.probes.kernel_bits
 
 Prints a digest of the actor's weights after five fp32 updates of the default DDPG config on
 fixed data (2-link torque shapes, one torch thread), and of torch.tanh on a fixed grid, once
@@ -74,7 +74,7 @@ def main(argv=None) -> None:
     own = None
     for name, settings in SETTINGS.items():
         env = {k: v for k, v in os.environ.items() if k not in ("ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "MKL_CBWR")}
-        out = subprocess.run([sys.executable, "-m", "benchmarks.kernel_bits", "--one"], env={**env, **settings, "OMP_NUM_THREADS": "1"},
+        out = subprocess.run([sys.executable, "-m", "benchmarks.probes.kernel_bits", "--one"], env={**env, **settings, "OMP_NUM_THREADS": "1"},
                              capture_output=True, text=True, check=True).stdout.split()
         capability, actor, tanh, agree = out[-4:]
         own = own or actor

@@ -1,0 +1,143 @@
+"""Analytic reference controllers: policies that learn nothing, run through the same env as a learner.
+
+`dls_policy` moves the finger straight at the goal by damped least-squares inverse kinematics;
+like a learned policy, it can end with a joint pressed into its stop while the goal needs the
+other way round. `planned_policy` cannot be trapped so: the joint limits are a box, so any two
+poses inside it join by a straight line in joint space, and every goal in the reachable annulus
+has a pose inside the box. It solves for such a pose from many starts (the current pose first),
+keeps the one the arm reaches soonest at its top joint speed, and drives all joints at once
+straight to it; its success rate is what is reachable at all from the held-out starts within
+the time limit and the hold rule.
+
+Each takes a Gymnasium env of arm_mj (`make_env`, `gym.make`) and returns `act(observation)`,
+a rate command in [-1, 1] per joint read from the env's physics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from arm_mj.env.kinematic import forward_kinematics
+
+STARTS = 64
+"""IK starts per goal: the current pose and random poses inside the limits"""
+ITERATIONS = 200
+"""damped least-squares steps of each start"""
+TOLERANCE = 1e-4
+"""m: a solution's finger distance from the goal point (the goal square's half side is 2 cm)"""
+STOP_MARGIN = 0.02
+"""rad kept between a planned pose and each stop"""
+TORQUE_TOP_SPEED = 1.5
+"""rad/s: a joint's steady speed under the full torque command (assets/README.md)"""
+
+
+def _wrap(angle):
+    return np.mod(angle + np.pi, 2 * np.pi) - np.pi
+
+
+def _top_speed(physics) -> float:
+    """rad/s of the full command: 1 for the rate-commanded modes, the steady speed for torque."""
+    return TORQUE_TOP_SPEED if physics.mode == "torque" else 1.0
+
+
+def _command(rates: np.ndarray, top_speed: float) -> np.ndarray:
+    """Joint rates (rad/s) as the action: scaled down together so that none exceeds the top speed."""
+    rates = rates / max(1.0, np.abs(rates).max() / top_speed)
+    return (rates / top_speed).astype(np.float32)
+
+
+def dls_policy(env, damping: float = 0.02, posture_gain: float = 0.1):
+    """Damped least-squares IK on the env's own physics: the joint motion that moves the
+    finger straight at the goal, Δq = Jᵀ(JJᵀ + λ²I)⁻¹ Δx, plus a null-space pull of the
+    inner joints toward straight (away from their stops), as a rate command."""
+    physics = env.unwrapped.physics
+    dt, top_speed, n = physics.control_dt, _top_speed(physics), env.unwrapped.task.n
+
+    def act(_observation):
+        after_base = physics.joint_points()  # elbow, ..., finger, relative to the base
+        points = np.vstack([np.zeros(2), after_base[:-1]])  # each joint's axis
+        finger, goal = after_base[-1], physics.target()
+        jacobian = np.stack([-(finger[1] - points[:, 1]), finger[0] - points[:, 0]])  # 2 x n, z cross r
+        inverse = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + damping**2 * np.eye(2))
+        posture = -posture_gain * physics.joint_angles()
+        posture[0] = 0.0  # the shoulder has no stop to keep away from
+        step = inverse @ (goal - finger) + (np.eye(n) - inverse @ jacobian) @ posture
+        return _command(step / dt, top_speed)
+
+    return act
+
+
+def solve_poses(goal, lengths, low, high, starts) -> tuple[np.ndarray, np.ndarray]:
+    """Damped least-squares IK from every row of `starts` at once, each step clipped into
+    [low, high]: (poses, converged) of shapes (K, n) and (K,)."""
+    q = np.array(starts, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    for _ in range(ITERATIONS):
+        points = forward_kinematics(q, lengths)  # (K, n, 2)
+        finger = points[:, -1]
+        axes = np.concatenate([np.zeros_like(points[:, :1]), points[:, :-1]], axis=1)
+        arm = finger[:, None, :] - axes  # (K, n, 2): each joint's axis to the finger
+        jacobian = np.stack([-arm[..., 1], arm[..., 0]], axis=1)  # (K, 2, n): z x r
+        error = goal - finger
+        damped = jacobian @ jacobian.transpose(0, 2, 1) + 1e-4 * np.eye(2)
+        q = np.clip(q + (jacobian.transpose(0, 2, 1) @ np.linalg.solve(damped, error[..., None]))[..., 0], low, high)
+    q[:, np.isinf(high)] = _wrap(q[:, np.isinf(high)])
+    residual = np.linalg.norm(forward_kinematics(q, lengths)[:, -1] - goal, axis=-1)
+    return q, residual < TOLERANCE
+
+
+def joint_moves(poses, current, unlimited) -> np.ndarray:
+    """(K, n) joint motions from `current` to each pose; an unlimited joint turns the short way."""
+    moves = poses - current
+    moves[:, unlimited] = _wrap(moves[:, unlimited])
+    return moves
+
+
+def plan(goal, current, lengths, ranges, generator) -> np.ndarray | None:
+    """The pose for `goal` the arm reaches soonest from `current` moving all joints together at
+    one top speed (the largest joint motion), or None where no start converged. Poses keep
+    STOP_MARGIN from the stops where they can; a goal at the inner edge of the annulus (the
+    elbow folded onto its stop) is reached on the stop itself."""
+    unlimited = np.isinf(ranges[:, 1])
+
+    def bounds(margin):
+        return (np.where(unlimited, -np.inf, ranges[:, 0] + margin),
+                np.where(unlimited, np.inf, ranges[:, 1] - margin))
+
+    low, high = bounds(STOP_MARGIN)
+    starts = np.vstack([np.clip(current, low, high),
+                        generator.uniform(np.where(unlimited, -np.pi, low), np.where(unlimited, np.pi, high),
+                                          (STARTS - 1, len(current)))])
+    for margin in (STOP_MARGIN, 0.0):
+        low, high = bounds(margin)
+        poses, converged = solve_poses(goal, lengths, low, high, np.clip(starts, low, high))
+        if converged.any():
+            poses = poses[converged]
+            return poses[np.argmin(np.abs(joint_moves(poses, current, unlimited)).max(axis=1))]
+    return None
+
+
+def planned_policy(env):
+    """A rate command straight at the planned pose, the fastest joint at top speed. A new goal
+    (a new episode) is planned afresh from the pose it finds, with random starts drawn from the
+    goal and that pose alone, so an episode plans the same whatever ran before."""
+    physics = env.unwrapped.physics
+    lengths, ranges = physics.arm.link_lengths, physics.arm.joint_ranges
+    unlimited = np.isinf(ranges[:, 1])
+    dt, top_speed = physics.control_dt, _top_speed(physics)
+    planned = {"goal": None, "pose": None}
+
+    def act(_observation):
+        goal, angles = physics.target(), physics.joint_angles()
+        if planned["goal"] is None or not np.array_equal(goal, planned["goal"]):
+            generator = np.random.default_rng(list(np.concatenate([goal, angles]).view(np.uint32)))
+            planned["goal"], planned["pose"] = goal.copy(), plan(goal, angles, lengths, ranges, generator)
+        if planned["pose"] is None:
+            return np.zeros(len(angles), dtype=np.float32)
+        return _command(joint_moves(planned["pose"][None], angles, unlimited)[0] / dt, top_speed)
+
+    return act
+
+
+REFERENCES = {"DLS IK": dls_policy, "planned pose": planned_policy}
+"""the references by the name the tables give them"""
