@@ -20,6 +20,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, reports_errors
 from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
                               write_table)
 
@@ -83,18 +85,24 @@ def cells_for(models, modes, seeds: int, quick: bool, tutorial_row: bool, ablati
     return cells
 
 
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.kinematic_vs_dynamic", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--models", nargs="+", default=["two_link", "three_link"])
-    parser.add_argument("--modes", nargs="+", default=["kinematic", "position", "torque"])
+    ignore_gl_setting()  # before MuJoCo is imported: the cells render nothing
+    from arm_mj.env.models import MODES, load_arm
+
+    parser = OneLineParser(prog="python -m benchmarks.kinematic_vs_dynamic", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--models", nargs="+", default=["two_link", "three_link"],
+                        help="bundled arms or MJCF files (default two_link three_link)")
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
     parser.add_argument("--quick", action="store_true", help="3,000-step cells and 10 held-out goals: a smoke check")
     parser.add_argument("--no-tutorial-row", action="store_true", help="skip the tutorial-faithful comparison rows")
     parser.add_argument("--ablation", action="store_true",
                         help="add a row per fix: the tutorial-faithful setup with that one of our changes")
     add_sweep_arguments(parser, "runs/kinematic_vs_dynamic[_quick]")
     args = parser.parse_args(argv)
-
+    for model in args.models:
+        load_arm(model, "kinematic")  # a bad name or file is one line now, not a failed cell per seed later
     out = check_backend_arguments(parser, args, "runs/kinematic_vs_dynamic" + ("_quick" if args.quick else ""))
     if args.ablation and args.no_tutorial_row:
         parser.error("--ablation adds to the tutorial-faithful row: drop --no-tutorial-row")

@@ -24,8 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from arm_mj.env.generate import model_name
 from arm_mj.reference import REFERENCES
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
 from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
                               write_table)
 
@@ -33,6 +34,8 @@ QUICK_STEPS, QUICK_EPISODES = 2_000, 5
 
 
 def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
+    from arm_mj.env.generate import model_name
+
     budget = QUICK_STEPS if quick else None  # None: the plain command's budget for that n and mode (arm_mj.run.config.DEFAULT_STEPS)
     episodes = QUICK_EPISODES if quick else 100
     # Seed-major: a sweep stopped early has every row's first seed before any row's second.
@@ -41,6 +44,7 @@ def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
 
 
 def reference_rows(links, modes, episodes: int) -> list[dict]:
+    from arm_mj.env.generate import model_name
     from arm_mj.env.gym_env import make_env
     from arm_mj.run.heldout import evaluate
 
@@ -92,7 +96,7 @@ def failure_counts(cells: list[Cell], summaries: list[dict], directory: Path, ep
         path = run / COUNTS_FILE
         cached = json.loads(path.read_text()) if path.is_file() else {}
         if (cached.get("trained_steps") != steps or cached.get("episodes") != episodes
-                or "saturated_share_after_reach" not in cached):  # counts made before 0.10.0 lack it
+                or "saturated_share_after_reach" not in cached):  # older counts lack it
             policy, env, _ = load_policy(run)
             evaluation, _ = evaluate(env, policy, episodes)
             env.close()
@@ -162,27 +166,29 @@ def plot(table: list[dict], reference: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.n_links", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--links", type=int, nargs="+", default=list(range(2, 9)), choices=range(2, 9), metavar="N")
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.n_links", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--links", type=int, nargs="+", default=list(range(2, 9)), choices=range(2, 9), metavar="N",
+                        help="arms of N links, 2 to 8 (default all)")
     parser.add_argument("--modes", nargs="+", default=["kinematic", "torque"], choices=["kinematic", "position", "torque"])
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_STEPS:,}-step cells, {QUICK_EPISODES} held-out goals, one seed: a smoke check")
-    parser.add_argument("--reference-episodes", type=int, default=None,
+    parser.add_argument("--reference-episodes", type=positive_int, default=None,
                         help="held-out goals for the reference rows (default 100; 10 with --quick)")
     parser.add_argument("--reference-only", action="store_true",
                         help="write and print the reference rows (reference.csv) and stop: no cell is trained or read")
     add_sweep_arguments(parser, "runs/n_links[_quick]")
     args = parser.parse_args(argv)
-    if args.seeds < 1:
-        parser.error("--seeds must be at least 1")
     seeds = 1 if args.quick else args.seeds
     out = check_backend_arguments(parser, args, "runs/n_links" + ("_quick" if args.quick else ""))
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
 
-    reference = reference_rows(args.links, args.modes, args.reference_episodes or (10 if args.quick else 100))
+    episodes = args.reference_episodes if args.reference_episodes is not None else 10 if args.quick else 100
+    reference = reference_rows(args.links, args.modes, episodes)
     with (out / "reference.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, list(reference[0]))
         writer.writeheader()

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 from pathlib import Path
 
-from arm_mj.run.cli_support import positive_float
+from arm_mj.run.cli_support import positive_float, positive_int
 from benchmarks.sweep import ray_backend
 from benchmarks.sweep.backends import BACKENDS, run_cells
 from benchmarks.sweep.cells import BackendError, SweepResult, finished_summary
@@ -34,6 +35,9 @@ def check_backend_arguments(parser: argparse.ArgumentParser, args: argparse.Name
     """Check the options add_backend_arguments added, as parser errors, and return where the
     cells go: --storage, else the script's --out, else `default`; args.storage is set to it."""
     out = getattr(args, "out", None)
+    for flag, value in (("--out", out), ("--storage", args.storage)):
+        if value is not None and not value.strip():
+            parser.error(f"{flag} is empty (an unset shell variable?); give a directory")
     if args.storage is not None and out is not None and Path(args.storage) != Path(out):
         parser.error(f"--storage {args.storage} and --out {out} name two directories; give one of them")
     if args.backend == "local":
@@ -45,8 +49,26 @@ def check_backend_arguments(parser: argparse.ArgumentParser, args: argparse.Name
             ray_backend.check(args.address)
         except BackendError as err:
             parser.error(str(err))
+    flag = "--storage" if args.storage is not None else "--out" if out is not None else "the default directory"
     args.storage = str(args.storage or out or default)
+    problem = directory_problem(Path(args.storage))
+    if problem is not None:
+        parser.error(f"{flag} {args.storage}: {problem}")
     return Path(args.storage)
+
+
+def directory_problem(path: Path) -> str | None:
+    """Why `path` cannot be a directory this process writes files into ('<what>; <fix>'), or None.
+
+    Creates nothing: the nearest part of the path that exists must be a directory to write in."""
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    if not existing.is_dir():
+        return f"{existing} is a file, not a directory; give a directory"
+    try:
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError as err:
+        return f"cannot write in {existing} ({err.strerror or err}); give a directory you can write to"
+    return None
 
 
 def run_cells_from_args(cells: list, args: argparse.Namespace, worker=None) -> SweepResult:
@@ -60,8 +82,8 @@ def run_cells_from_args(cells: list, args: argparse.Namespace, worker=None) -> S
 
 def add_sweep_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
     """What every table script takes: --seeds, --jobs, --out, --table-only and the back-end's options."""
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--jobs", type=int, default=None, help="cells at once (default: the core count)")
+    parser.add_argument("--seeds", type=positive_int, default=3, help="seeds per row (default 3)")
+    parser.add_argument("--jobs", type=positive_int, default=None, help="cells at once (default: the core count)")
     parser.add_argument("--out", default=None, help=f"sweep directory (default {default_out})")
     parser.add_argument("--table-only", action="store_true",
                         help="train nothing: tabulate the finished cells and list the unfinished ones")
