@@ -34,6 +34,7 @@ from gymnasium import spaces
 
 from agents.rng import get_rng_state, set_rng_state
 from arm_mj.run.checkpoint import write_json
+from arm_mj.run.cli_support import OneLineParser, non_negative_int, positive_int, reports_errors
 from arm_mj.run.config import AGENT_DEFAULTS
 from arm_mj.run.loop import RunMismatchError, Schedule, config_changes, train_agent
 from benchmarks.sweep import BackendError, add_backend_arguments, check_backend_arguments, run_cells_from_args
@@ -44,12 +45,10 @@ BRIDGE_AGENT = (("gamma", 0.99), ("n_step", 3), ("batch_size", 512), ("updates_p
                 ("saturation_l2", AGENT_DEFAULTS["saturation_l2"]))
 """The bridge's own DDPGConfig fields, the same learner otherwise. reacher acts every 0.02 s for
 1,000 steps and pays only inside the target: gamma 0.99 looks about 2 s ahead where the arm
-task's 0.9 looks 0.2 s; 3-step returns carry the rare reward back 3 steps per update; and with one
-env the arm task's single 4,096-sample update per 16 transitions gives too few gradient steps
-(reacher-hard seed 0 scored 0 at 100k with gamma 0.99 in 0.8.0): one update of 512 per 2
-transitions is the same samples per transition in 8 times the steps. The plain arm command's
-saturation penalty too: without it reacher-easy seed 0 sat at 0-320 per episode from 20k to 150k
-steps with 99.6 % of its pre-tanh outputs past 4, the tanh trap (benchmarks/RESULTS.md, 0.12.0)."""
+task's 0.9 looks 0.2 s; 3-step returns carry the rare reward back 3 steps per update; one update
+of 512 per 2 transitions gives one env the arm task's samples per transition (4,096 per 16) in 8
+times the gradient steps; and the arm command's saturation penalty keeps the actor's outputs out
+of the flat ends of its tanh."""
 
 
 class DmControlEnv(gym.Env):
@@ -268,22 +267,24 @@ def table(directory: str | Path, tasks, checkpoints) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.dmc_bridge", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", nargs="+", default=["easy", "hard"])
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--checkpoints", type=int, nargs="+", default=[100_000, 250_000, 500_000])
-    parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument("--save-every", type=int, default=50_000, help="steps between resumable checkpoints")
-    parser.add_argument("--jobs", type=int, default=None, help="runs at once (default: the core count)")
+    parser = OneLineParser(prog="python -m benchmarks.dmc_bridge", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=list(PUBLISHED_500K), choices=list(PUBLISHED_500K),
+                        help="reacher tasks (default easy hard)")
+    parser.add_argument("--seeds", type=positive_int, default=3, help="seeds per task (default 3)")
+    parser.add_argument("--checkpoints", type=positive_int, nargs="+", default=[100_000, 250_000, 500_000],
+                        metavar="STEPS", help="steps at which the greedy return is measured; the last is the budget")
+    parser.add_argument("--eval-episodes", type=positive_int, default=10, help="greedy episodes per checkpoint")
+    parser.add_argument("--save-every", type=positive_int, default=50_000, help="steps between resumable checkpoints")
+    parser.add_argument("--jobs", type=positive_int, default=None, help="runs at once (default: the core count)")
     parser.add_argument("--out", default=None, help="run directory (default runs/dmc_bridge[_gamma<G>][_quick])")
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--final-episodes", type=int, default=0,
+    parser.add_argument("--quick", action="store_true", help="10k steps, 1 seed, the return at 5k and 10k")
+    parser.add_argument("--final-episodes", type=non_negative_int, default=0,
                         help="also measure each finished run's last policy on this many fresh episodes "
                              "(e.g. 100; the checkpoints' 10 leave each figure noisy)")
     parser.add_argument("--gamma", type=float, default=None,
-                        help="a diagnostic, not the bridge: train with this discount instead of the bridge's 0.99 "
-                             "(default --out runs/dmc_bridge_gamma<G>)")
+                        help="a diagnostic, not the bridge: train with this discount in [0, 1) instead of the "
+                             "bridge's 0.99 (default --out runs/dmc_bridge_gamma<G>)")
     add_backend_arguments(parser, gpus=False)  # the bridge trains on the CPU
     return parser
 
@@ -300,11 +301,12 @@ def specs_from_args(args: argparse.Namespace) -> tuple[list[BridgeRun], Path]:
     return specs, Path(args.out or default_out)
 
 
-def main(argv=None) -> None:
+@reports_errors
+def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.final_episodes < 0:
-        parser.error(f"--final-episodes must be 0 (off) or a count of episodes, got {args.final_episodes}")
+    if args.gamma is not None and not 0.0 <= args.gamma < 1.0:
+        parser.error(f"--gamma {args.gamma} is not a discount; give one in [0, 1), e.g. 0.9")
     specs, default_out = specs_from_args(args)
     out = check_backend_arguments(parser, args, default_out)
     started = time.perf_counter()
@@ -330,7 +332,8 @@ def main(argv=None) -> None:
     print(f"\nwrote {out / 'table.md'}")
     if result.failures:  # each cause, one line, says what to do; the traceback is in the run's failure.txt
         raise SystemExit(f"error: {result.failure_line()}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

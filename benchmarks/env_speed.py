@@ -17,6 +17,9 @@ import time
 
 import numpy as np
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
+
 
 def _time_dm_env(env, actions) -> float:
     env.reset()
@@ -73,10 +76,13 @@ def _cases(links=None):
     return cases
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=4000, help="steps per timing")
-    parser.add_argument("--repeats", type=int, default=5, help="timings per environment (median quoted)")
+@reports_errors
+def main(argv=None) -> int:
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.env_speed", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=positive_int, default=4000, help="steps per timing (default 4000)")
+    parser.add_argument("--repeats", type=positive_int, default=5, help="timings per environment, median quoted (default 5)")
     parser.add_argument("--links", type=int, nargs="+", default=None, choices=range(2, 9), metavar="N",
                         help="arms to time (default: every one, 2 to 8 links)")
     args = parser.parse_args(argv)
@@ -101,7 +107,8 @@ def main(argv=None) -> None:
         print(f"| {label} | {timing} | {interface} | {rate:,.0f} | {rate / reference:.2f} |")
     for env in envs:
         env.close()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -12,17 +12,21 @@ median steps to success, the failures split as `arm_mj.evaluate` counts them (ne
 reached and not held, a joint on its stop at the end), the reached share, goal exits per
 episode and the mean final distance. `--figure` draws success and median steps to success
 against the number of links for the bundled arms (two_link ... eight_link), as
-`benchmarks/n_links.py` does.
+`benchmarks.n_links` does.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, reports_errors
+from benchmarks.sweep.options import directory_problem
 from benchmarks.sweep.table import iqm_interval
 
 SETTING = ("model", "mode", "goal_mode", "episodes")
@@ -31,22 +35,62 @@ FIGURES = ("success_rate", "median_steps_to_success", "mean_final_distance", "re
            "mean_exits_after_reach", "failures_never_reached", "failures_reached_not_held",
            "failures_ended_at_joint_limit")
 """what a row per file prints; every `arm_mj.evaluate --out` file has them"""
+FIX = "give files written by `python -m arm_mj.evaluate --checkpoint RUN --out FILE`"
 
 
-def read_evaluation(path) -> dict:
-    """One `arm_mj.evaluate --out` file, or an exit naming what is wrong with it."""
-    fix = "give files written by `python -m arm_mj.evaluate --checkpoint RUN --out FILE`"
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _count(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+KINDS = {
+    "model": (lambda v: isinstance(v, str) and v != "", "an arm's name"),
+    "mode": (lambda v: isinstance(v, str) and v != "", "an actuator mode"),
+    "goal_mode": (lambda v: isinstance(v, str) and v != "", "a goal mode"),
+    "episodes": (lambda v: _count(v) and v > 0, "a positive whole number"),
+    "episodes_detail": (lambda v: isinstance(v, list) and all(isinstance(e, dict) and isinstance(e.get("success"), bool)
+                                                              for e in v), "a list of episodes, each with a success"),
+    "success_rate": (lambda v: _number(v) and 0 <= v <= 1, "a rate in [0, 1]"),
+    "median_steps_to_success": (lambda v: v is None or _number(v) and v >= 0, "a step count or null"),
+    "mean_final_distance": (lambda v: _number(v) and v >= 0, "a distance in metres"),
+    "reached_share": (lambda v: _number(v) and 0 <= v <= 1, "a share in [0, 1]"),
+    "mean_exits_after_reach": (lambda v: _number(v) and v >= 0, "a number >= 0"),
+    "failures_never_reached": (_count, "a count"),
+    "failures_reached_not_held": (_count, "a count"),
+    "failures_ended_at_joint_limit": (_count, "a count"),
+}
+"""each field a reader takes from an evaluation file: (test, what it must be)"""
+
+
+def read_evaluation(path, fields=(*SETTING, "episodes_detail")) -> dict:
+    """One `arm_mj.evaluate --out` file with `fields` present and well-typed; a ValueError naming
+    the file, the field and the fix otherwise."""
     try:
         report = json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise SystemExit(f"{path}: no such file; {fix}") from None
+        raise ValueError(f"{path}: no such file; {FIX}") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise SystemExit(f"{path} is not a readable JSON file ({error}); {fix}") from None
-    needed = ("model", "mode", "goal_mode", "episodes", "episodes_detail")
-    missing = [k for k in needed if not isinstance(report, dict) or k not in report]
-    if missing:
-        raise SystemExit(f"{path} has no {', '.join(missing)}: it is not an evaluation with its episodes; {fix}")
+        raise ValueError(f"{path} is not a readable JSON file ({error}); {FIX}") from None
+    if not isinstance(report, dict) or any(k not in report for k in fields):
+        missing = [k for k in fields if not isinstance(report, dict) or k not in report]
+        raise ValueError(f"{path} has no {', '.join(missing)}: it is not an evaluation with its episodes; {FIX}")
+    check_fields(report, path, fields)
     return report
+
+
+def check_fields(report: dict, path, fields) -> None:
+    """A ValueError naming the first of `fields` whose value `report` holds mistyped or out of range."""
+    for key in fields:
+        test, what = KINDS[key]
+        if not test(report[key]):
+            shown = repr(report[key]) if len(repr(report[key])) <= 40 else f"{repr(report[key])[:37]}..."
+            raise ValueError(f"{path}: {key} is {shown}, not {what}; {FIX}, or mend the field by hand")
+    if "episodes_detail" in fields and len(report["episodes_detail"]) != report["episodes"]:
+        raise ValueError(f"{path}: episodes_detail lists {len(report['episodes_detail'])} episodes, not the "
+                         f"{report['episodes']} of episodes; {FIX}")
 
 
 def read_rows(paths) -> dict[tuple, dict[str, dict]]:
@@ -55,13 +99,14 @@ def read_rows(paths) -> dict[tuple, dict[str, dict]]:
     seen = set()
     for path in paths:
         if Path(path).resolve() in seen:
-            raise SystemExit(f"{path} is given twice: give each evaluation once")
+            raise ValueError(f"{path} is given twice: give each evaluation once")
         seen.add(Path(path).resolve())
-        report = read_evaluation(path)
+        report = read_evaluation(path, SETTING)
         missing = [k for k in FIGURES if k not in report]
         if missing:
-            raise SystemExit(f"{path} has no {', '.join(missing)}: it was written by an older arm_mj.evaluate; "
+            raise ValueError(f"{path} has no {', '.join(missing)}: it was written by an older arm_mj.evaluate; "
                              f"evaluate the run again with `python -m arm_mj.evaluate --checkpoint RUN --out {path}`")
+        check_fields(report, path, FIGURES)
         group = groups.setdefault(tuple(report[k] for k in SETTING), {})
         # Files of one name in different folders (each run's own eval.json) go by their paths.
         group[Path(path).stem if Path(path).stem not in group else str(path)] = report
@@ -112,7 +157,7 @@ def row_markdown(table: list[dict]) -> str:
 
 
 def plot(table: list[dict], path: Path) -> int:
-    """benchmarks/n_links.py's figure from these rows; returns how many rows it draws (those of
+    """benchmarks.n_links' figure from these rows; returns how many rows it draws (those of
     bundled arms with an interval)."""
     from arm_mj.env.generate import link_count
     from benchmarks.n_links import plot as n_links_plot
@@ -125,9 +170,11 @@ def plot(table: list[dict], path: Path) -> int:
     return len(rows)
 
 
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.evaluations", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    ignore_gl_setting()  # before MuJoCo is imported: the figure is matplotlib's
+    parser = OneLineParser(prog="python -m benchmarks.evaluations", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("evaluations", nargs="+", metavar="EVAL.json",
                         help="files written by `python -m arm_mj.evaluate --checkpoint RUN --out EVAL.json`")
     parser.add_argument("--figure", type=Path, default=None, metavar="PATH",
@@ -135,6 +182,12 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.figure is not None and args.figure.suffix.lower() != ".png":
         parser.error(f"--figure {args.figure}: the figure is a PNG; give a path ending in .png")
+    if args.figure is not None:
+        problem = directory_problem(args.figure.parent)
+        if args.figure.is_dir():
+            problem = "a directory; give a file path ending in .png"
+        if problem is not None:
+            parser.error(f"--figure {args.figure}: {problem}")
     groups = read_rows(args.evaluations)
     table = aggregate(groups)
     print(file_markdown(groups) + "\n\n" + row_markdown(table))

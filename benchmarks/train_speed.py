@@ -8,10 +8,11 @@
 
 updates: samples/s of DDPG.update (one gradient step of critic and actor, soft
 target update) at the defaults (batch 4096, bf16 autocast where the CPU has
-AMX) against the eager fp32 batch-256 update of 0.1.0 (its plain ReLUs and
-the critic's weight gradients in the actor step put back), and the ceiling the
-machine's own fp32 and bf16 matmul rates set for the same FLOPs, all in one
-process, 1 torch thread, round-robin repeats, medians.
+AMX) against a plain baseline (eager fp32, batch 256, ReLUs that write a new
+tensor, the critic's weight gradients computed in the actor step), each
+optimisation of the update undone alone, and the ceiling the machine's own fp32
+and bf16 matmul rates set for the same FLOPs, all in one process, 1 torch
+thread, round-robin repeats, medians.
 
 threads: steps/s of `python -m arm_mj.train` (2-link kinematic, 6,000 steps,
 4,000 of them learning) with 1 and 2 torch threads and with the default
@@ -39,15 +40,22 @@ import time
 
 import numpy as np
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, positive_float, positive_int, reports_errors
+
 ENV_ID = "arm_mj/TwoLinkTorque-v0"
 OBS_DIM, ACT_DIM = 13, 2  # the 2-link torque arm's observation (with velocities) and action
+BASELINE = "baseline: eager fp32, batch 256, unfused"
+"""the updates table's reference row, the update before any of its optimisations"""
+AS_BASELINE, UNFUSED, BF16_RELU = "baseline update at ", "linear and ReLU unfused at ", "ReLU backward on bf16 at "
+"""row-name prefixes: the update at that config with one optimisation undone"""
 
 
 # --- updates ------------------------------------------------------------------------------
 
 def _unfused(agent) -> None:
-    """Undo 0.9.0's and 0.10.0's change: each Linear and ReLU as separate ops (autocast's addmm, then the
-    ReLU), and with a norm layer no layer fused."""
+    """Each Linear and ReLU as separate ops (autocast's addmm, then the ReLU), and with a norm layer
+    no layer fused."""
     from agents.networks import MLP
 
     for net in (agent.actor, agent.critic, agent.actor_target, agent.critic_target):
@@ -56,9 +64,9 @@ def _unfused(agent) -> None:
                 module.fuse_cpu_bf16 = False
 
 
-def _as_in_0_1_0(agent) -> None:
-    """Undo what 0.5.0 and 0.9.0 changed inside the update, so the baseline row is the 0.1.0 update:
-    ReLUs that write a new tensor, and the actor step computing the critic's weight gradients."""
+def _as_baseline(agent) -> None:
+    """The baseline update: unfused, ReLUs that write a new tensor, and the actor step computing
+    the critic's weight gradients."""
     import torch
 
     _unfused(agent)
@@ -71,7 +79,7 @@ def _as_in_0_1_0(agent) -> None:
 
 @contextlib.contextmanager
 def _bf16_relu_backward():
-    """Undo 0.15.0's change: the fused layers' ReLU backward as threshold_backward on bf16, not on its int16 bits."""
+    """The fused layers' ReLU backward as threshold_backward on bf16, not on its int16 bits."""
     import torch
 
     from agents import fused
@@ -90,7 +98,7 @@ def _update_rate(cfg, buffer, seconds: float, legacy: bool = False, unfused: boo
 
     agent = DDPG(OBS_DIM, -np.ones(ACT_DIM), np.ones(ACT_DIM), cfg, device="cpu")
     if legacy:
-        _as_in_0_1_0(agent)
+        _as_baseline(agent)
     if unfused:
         _unfused(agent)
     with _bf16_relu_backward() if bf16_relu_backward else contextlib.nullcontext():
@@ -145,18 +153,18 @@ def updates(args) -> None:
                      rng.standard_normal((n, OBS_DIM)), rng.random(n) < 0.01, rng.random(n) < 0.005)
     default = DDPGConfig()
     rows = {
-        "0.1.0: eager fp32, batch 256": DDPGConfig(batch_size=256, bf16=False),
+        BASELINE: DDPGConfig(batch_size=256, bf16=False),
         "fp32, batch 1024": DDPGConfig(batch_size=1024, bf16=False),
         f"defaults: batch {default.batch_size}, bf16 {uses_bf16(default, torch.device('cpu'))}": default,
         "bf16, batch 4096": DDPGConfig(batch_size=4096, bf16=True),
         # What the plain command trains with: the actor-rate decay and the saturation penalty on top.
         "the plain command's agent (2-link torque)": default_agent_config("torque"),
-        # The option that helped the kinematic arm in 0.8.0, and what it costs.
+        # The layer-norm option, and what it costs.
         "the defaults with layer norm (--norm layer)": DDPGConfig(norm="layer"),
-        "0.9.0's layer-norm update (no layer fused)": DDPGConfig(norm="layer"),
-        "0.1.0's update at the defaults (plain ReLUs, critic weight gradients)": default,
-        "0.8.0's update at the defaults (linear and ReLU unfused)": default,
-        "0.14.0's update at the defaults (ReLU backward on bf16)": default,
+        UNFUSED + "the layer-norm update": DDPGConfig(norm="layer"),
+        AS_BASELINE + "the defaults (plain ReLUs, critic weight gradients)": default,
+        UNFUSED + "the defaults": default,
+        BF16_RELU + "the defaults": default,
         # The bridge's smaller, more frequent update (one of 512 per 2 transitions, 3-step targets).
         "the dm_control bridge's agent (batch 512)": DDPGConfig(**dict(BRIDGE_AGENT)),
     }
@@ -165,16 +173,17 @@ def updates(args) -> None:
     flops = _flops_per_sample(default)
     for _ in range(args.repeats):
         for name, cfg in rows.items():
-            rates[name].append(_update_rate(cfg, buffer, args.seconds, legacy=name.startswith("0.1.0"),
-                                             unfused=name.startswith(("0.8.0", "0.9.0")),
-                                             bf16_relu_backward=name.startswith("0.14.0")))
+            rates[name].append(_update_rate(cfg, buffer, args.seconds,
+                                             legacy=name == BASELINE or name.startswith(AS_BASELINE),
+                                             unfused=name.startswith(UNFUSED),
+                                             bf16_relu_backward=name.startswith(BF16_RELU)))
         limits["fp32 matmul limit"].append(_matmul_rate(torch.float32, default.batch_size, args.seconds) / flops)
         limits["bf16 matmul limit"].append(_matmul_rate(torch.bfloat16, default.batch_size, args.seconds) / flops)
-    base = rates["0.1.0: eager fp32, batch 256"]
+    base = rates[BASELINE]
     print(f"\nDDPG.update samples/s, 512-64 actor and critic, obs {OBS_DIM}, 1 torch thread, {args.repeats} "
           f"round-robin repeats of {args.seconds:g} s, median; {flops / 1e6:.2f} MFLOP per sample; the ratio is "
-          f"the median of each round's ratio to that round's 0.1.0 update, as this machine's speed drifts\n")
-    print("| update | samples/s | × 0.1.0 update |")
+          f"the median of each round's ratio to that round's baseline update, as this machine's speed drifts\n")
+    print("| update | samples/s | × baseline |")
     print("|---|---:|---:|")
     for name, values in {**rates, **limits}.items():
         ratio = statistics.median(v / b for v, b in zip(values, base))
@@ -314,32 +323,36 @@ def env(args) -> None:
     vector_speed.main(["--quick"] if args.quick else [])
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.train_speed", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+@reports_errors
+def main(argv=None) -> int:
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.train_speed", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
     # Each table's options, shared with `all`, which runs every table with them.
     timing = argparse.ArgumentParser(add_help=False)
-    timing.add_argument("--repeats", type=int, default=3)
-    timing.add_argument("--seconds", type=float, default=2.0)
+    timing.add_argument("--repeats", type=positive_int, default=3, help="round-robin repeats, median quoted (default 3)")
+    timing.add_argument("--seconds", type=positive_float, default=2.0, help="seconds per timing (default 2)")
     env_options = argparse.ArgumentParser(add_help=False)
-    env_options.add_argument("--quick", action="store_true")
+    env_options.add_argument("--quick", action="store_true", help="the vector env table's short run")
     success = argparse.ArgumentParser(add_help=False)
-    success.add_argument("--budget", type=int, default=60_000)
-    success.add_argument("--eval-every", type=int, default=5_000)
-    success.add_argument("--threshold", type=float, default=0.9)
-    success.add_argument("--seeds", type=int, default=1)
-    sub.add_parser("updates", parents=[timing])
-    sub.add_parser("threads", parents=[timing])
-    sub.add_parser("env", parents=[env_options])
-    sub.add_parser("time-to-success", parents=[success])
-    sub.add_parser("all", parents=[timing, env_options, success])
+    success.add_argument("--budget", type=positive_int, default=60_000, help="steps per run at most (default 60,000)")
+    success.add_argument("--eval-every", type=positive_int, default=5_000, help="steps between evaluations (default 5,000)")
+    success.add_argument("--threshold", type=positive_float, default=0.9,
+                         help="held-out success to reach, in (0, 1] (default 0.9)")
+    success.add_argument("--seeds", type=positive_int, default=1, help="seeds per agent (default 1)")
+    for name, parents in (("updates", [timing]), ("threads", [timing]), ("env", [env_options]),
+                          ("time-to-success", [success]), ("all", [timing, env_options, success])):
+        sub.add_parser(name, parents=parents, prog=f"{parser.prog} {name}")
     args = parser.parse_args(argv)
+    if getattr(args, "threshold", 1.0) > 1.0:
+        parser.error(f"--threshold {args.threshold} is not a success rate; give one in (0, 1], e.g. 0.9")
     steps = {"updates": [updates], "threads": [threads], "env": [env], "time-to-success": [time_to_success],
              "all": [updates, env, threads, time_to_success]}[args.what]
     for step in steps:
         step(args)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -26,6 +26,9 @@ import time
 
 import numpy as np
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, positive_float, positive_int, reports_errors
+
 MODELS = ("two_link", "three_link")
 MODES = ("kinematic", "position", "torque")
 OURS_N = (1, 4, 16, 64, 256)
@@ -101,14 +104,19 @@ def _cell(model: str, mode: str, n: int, repeats: int, seconds: float, quick: bo
     return {key: statistics.median(values) for key, values in rates.items()}
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+@reports_errors
+def main(argv=None) -> int:
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.vector_speed", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="N in 1, 2, 16, 256, one repeat, short timings (~30 s)")
-    parser.add_argument("--repeats", type=int, default=None, help="round-robin repeats per cell (default 5; quick 1)")
-    parser.add_argument("--seconds", type=float, default=None, help="seconds per timing (default 0.12; quick 0.05)")
+    parser.add_argument("--repeats", type=positive_int, default=None,
+                        help="round-robin repeats per cell (default 5; quick 1)")
+    parser.add_argument("--seconds", type=positive_float, default=None,
+                        help="seconds per timing (default 0.12; quick 0.05)")
     args = parser.parse_args(argv)
-    repeats = args.repeats or (1 if args.quick else 5)
-    seconds = args.seconds or (0.05 if args.quick else 0.12)
+    repeats = args.repeats if args.repeats is not None else 1 if args.quick else 5
+    seconds = args.seconds if args.seconds is not None else 0.05 if args.quick else 0.12
     counts = (1, 2, 16, 256) if args.quick else sorted(set(OURS_N) | set(ASYNC_N))
 
     import gymnasium as gym
@@ -136,7 +144,8 @@ def main(argv=None) -> None:
                 print(f"| {model} | {mode} | {n} | " + " | ".join(cells) + " |", flush=True)
     print()
     print(f"arm-steps/s (N x vector steps/s); {time.perf_counter() - started:.0f} s in all")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

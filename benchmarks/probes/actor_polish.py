@@ -36,8 +36,8 @@ def polish(agent, replay_obs: torch.Tensor, updates: int, lr: float | None, seed
 
 @reports_errors
 def main(argv=None) -> int:
-    parser = OneLineParser(prog="python -m benchmarks.actor_polish", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(prog="python -m benchmarks.probes.actor_polish", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True, help="a finished run's directory or checkpoint.pt")
     parser.add_argument("--updates", type=non_negative_int, default=1000, help="actor steps (default 1000)")
     parser.add_argument("--lr", type=positive_float, default=None,

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, reports_errors
 from arm_mj.run.heldout import EVAL_SEED
 from benchmarks.evaluations import read_evaluation
 
@@ -81,7 +83,7 @@ def read_failures(paths) -> tuple[dict, dict[str, np.ndarray]]:
         if setting is None:
             setting = this
         elif this != setting:
-            raise SystemExit(f"{path} evaluated {this}, but {paths[0]} evaluated {setting}: give evaluations of "
+            raise ValueError(f"{path} evaluated {this}, but {paths[0]} evaluated {setting}: give evaluations of "
                              "one arm, mode and goal count")
         failures[Path(path).stem] = np.array([not e["success"] for e in report["episodes_detail"]])
     return setting, failures
@@ -146,8 +148,11 @@ def folded_report(failures: dict[str, np.ndarray], starts: Starts) -> list[str]:
     return lines
 
 
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.probes.failure_starts", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("evaluations", nargs="+", help="arm_mj.evaluate --out files, one arm, mode and goal count")
     parser.add_argument("--dls", action="store_true", help="add the DLS IK reference's failures as a row")
     args = parser.parse_args(argv)

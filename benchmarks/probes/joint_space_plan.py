@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 
+from arm_mj.render.gl import ignore_gl_setting
 from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
 
 
@@ -34,6 +35,7 @@ def compare(model: str, mode: str, episodes: int) -> tuple[dict[str, dict], int,
 
 @reports_errors
 def main(argv=None) -> int:
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
     parser = OneLineParser(prog="python -m benchmarks.probes.joint_space_plan", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", default="four_link", help="a bundled arm or an MJCF file (default four_link)")

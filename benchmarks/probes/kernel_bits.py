@@ -20,6 +20,8 @@ import os
 import subprocess
 import sys
 
+from arm_mj.run.cli_support import OneLineParser, reports_errors
+
 SETTINGS = {
     "this CPU's own kernels": {},
     "ATEN_CPU_CAPABILITY=avx2": {"ATEN_CPU_CAPABILITY": "avx2"},
@@ -58,13 +60,15 @@ def digests() -> tuple[str, str, str, str]:
     return str(torch.backends.cpu.get_cpu_capability()), actor[:16], tanh[:16], "yes" if agree else "no"
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+@reports_errors
+def main(argv=None) -> int:
+    parser = OneLineParser(prog="python -m benchmarks.probes.kernel_bits", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--one", action="store_true", help=argparse.SUPPRESS)  # a child: print this process's digests
     args = parser.parse_args(argv)
     if args.one:
         print(" ".join(digests()))
-        return
+        return 0
 
     from arm_mj.run.machine import cpu_model
 
@@ -79,7 +83,8 @@ def main(argv=None) -> None:
         capability, actor, tanh, agree = out[-4:]
         own = own or actor
         print(f"| {name} | {capability} | `{actor}` | `{tanh}` | {'same' if actor == own else 'differs'} | {agree} |")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

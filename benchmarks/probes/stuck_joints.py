@@ -27,6 +27,8 @@ import statistics
 import numpy as np
 import torch
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
 from arm_mj.run.heldout import EVAL_SEED
 
 
@@ -115,16 +117,19 @@ def stuck_joints(agent, env, episodes: int, gammas=()) -> list[StuckJoint]:
     return found
 
 
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.probes.stuck_joints", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True, help="run directory or checkpoint.pt")
-    parser.add_argument("--episodes", type=int, default=100, help="held-out goals to step (default 100)")
+    parser.add_argument("--episodes", type=positive_int, default=100, help="held-out goals to step (default 100)")
     parser.add_argument("--gammas", type=float, nargs="+", default=[], metavar="G",
                         help="other discounts to compare the policy's and the planned pose's returns at")
     args = parser.parse_args(argv)
     bad = [g for g in args.gammas if not 0.0 <= g < 1.0]
     if bad:
-        parser.error(f"--gammas must lie in [0, 1), got {bad}")
+        parser.error(f"--gammas must lie in [0, 1), got {', '.join(map(str, bad))}; give discounts such as 0.95")
     torch.set_num_threads(1)
     from arm_mj.run.policy import load_policy
 

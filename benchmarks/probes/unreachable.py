@@ -18,6 +18,8 @@ import argparse
 
 import numpy as np
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
 from arm_mj.run.heldout import EVAL_SEED
 
 
@@ -82,13 +84,15 @@ def _cm(x) -> str:
     return "–" if x is None else f"{100 * x:.2f}"
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.unreachable", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+@reports_errors
+def main(argv=None) -> int:
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.probes.unreachable", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", nargs="+", default=[], help="run directories or checkpoint files")
     parser.add_argument("--pointing", action="store_true",
                         help="add a row for the analytic 2-link pointing policy (inverse kinematics), the reference")
-    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--episodes", type=positive_int, default=200, help="square goals per policy (default 200)")
     args = parser.parse_args(argv)
     if not args.checkpoint and not args.pointing:
         parser.error("give --checkpoint RUN_DIR ... and/or --pointing")
@@ -110,6 +114,7 @@ def main(argv=None) -> None:
         env = make_env("two_link", "kinematic", goal_mode="square")
         _row("analytic pointing policy, two_link kinematic", analyse(env, pointing_policy(env), args.episodes))
         env.close()
+    return 0
 
 
 def _row(name: str, r: dict) -> None:
@@ -120,4 +125,4 @@ def _row(name: str, r: dict) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
