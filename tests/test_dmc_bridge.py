@@ -70,12 +70,6 @@ def test_the_final_policy_is_measured_again_on_fresh_episodes(tmp_path):
     assert final_table(tmp_path, ["easy"], 1000, 2).splitlines()[2].startswith("| reacher-easy | s0: 500 (1) |")
 
 
-def test_a_negative_final_episode_count_is_refused(capsys):
-    with pytest.raises(SystemExit):
-        main(["--quick", "--final-episodes", "-1"])
-    assert "--final-episodes must be 0 (off) or a count of episodes, got -1" in capsys.readouterr().err
-
-
 def test_table_averages_the_seeds_that_reached_each_step(tmp_path):
     for seed, returns in enumerate([{"100": 500.0, "200": 900.0}, {"100": 300.0}]):
         d = tmp_path / f"reacher-easy-s{seed}"

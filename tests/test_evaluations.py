@@ -55,22 +55,28 @@ def test_the_figure_draws_bundled_arms_with_intervals(tmp_path, capsys):
     assert "no figure" in capsys.readouterr().out and not (tmp_path / "m.png").exists()
 
 
+def _error(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: "), err
+    return err
+
+
 def test_bad_files_name_the_problem(tmp_path, capsys):
     broken = tmp_path / "broken.json"
     broken.write_text("{not json")
-    with pytest.raises(SystemExit, match="broken.json is not a readable JSON file"):
-        evaluations.main([str(broken)])
-    with pytest.raises(SystemExit, match="no such file"):
-        evaluations.main([str(tmp_path / "absent.json")])
+    assert evaluations.main([str(broken)]) == 2
+    assert "broken.json is not a readable JSON file" in _error(capsys)
+    assert evaluations.main([str(tmp_path / "absent.json")]) == 2
+    assert "absent.json: no such file" in _error(capsys)
     old = tmp_path / "old.json"
     report = json.loads(open(_evaluation(old, 0.5)).read())
     del report["reached_share"]
     old.write_text(json.dumps(report))
-    with pytest.raises(SystemExit, match="old.json has no reached_share: it was written by an older"):
-        evaluations.main([str(old)])
+    assert evaluations.main([str(old)]) == 2
+    assert "old.json has no reached_share: it was written by an older" in _error(capsys)
     twice = _evaluation(tmp_path / "a.json", 0.5)
-    with pytest.raises(SystemExit, match="a.json is given twice"):
-        evaluations.main([twice, str(tmp_path / "." / "a.json")])
+    assert evaluations.main([twice, str(tmp_path / "." / "a.json")]) == 2
+    assert "a.json is given twice" in _error(capsys)
     (tmp_path / "other").mkdir()
     namesake = _evaluation(tmp_path / "other" / "a.json", 0.7)
     assert evaluations.main([twice, namesake]) == 0

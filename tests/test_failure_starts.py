@@ -65,11 +65,11 @@ def test_the_second_table_splits_failures_by_folded_start_and_far_goal(tmp_path,
     assert f"| r | {counts[0]} (100.0%) | 0 (0.0%) | 0 (0.0%) | 0 (0.0%) |" in out
 
 
-def test_evaluations_of_different_arms_are_refused(tmp_path):
+def test_evaluations_of_different_arms_are_refused(tmp_path, capsys):
     a = _evaluation(tmp_path / "a.json", [False] * 4)
     b = _evaluation(tmp_path / "b.json", [False] * 4, model="four_link")
-    with pytest.raises(SystemExit, match="give evaluations of one arm, mode and goal count"):
-        failure_starts.main([a, b])
+    assert failure_starts.main([a, b]) == 2
+    assert "give evaluations of one arm, mode and goal count" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("content, message", [
@@ -79,13 +79,14 @@ def test_evaluations_of_different_arms_are_refused(tmp_path):
      "has no episodes_detail"),
     (json.dumps([1, 2]), "has no model, mode"),
 ])
-def test_a_file_that_is_not_an_evaluation_gets_an_exit_naming_it(tmp_path, content, message):
+def test_a_file_that_is_not_an_evaluation_gets_an_exit_naming_it(tmp_path, capsys, content, message):
     path = tmp_path / "eval.json"
     if content is not None:
         path.write_text(content)
-    with pytest.raises(SystemExit, match=message) as raised:
-        failure_starts.main([str(path)])
-    assert "arm_mj.evaluate --checkpoint RUN --out FILE" in str(raised.value)
+    assert failure_starts.main([str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and message in err
+    assert "arm_mj.evaluate --checkpoint RUN --out FILE" in err
 
 
 def test_an_arm_whose_every_start_is_curled_reports_no_share_for_the_others(tmp_path, capsys):
