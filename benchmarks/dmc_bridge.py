@@ -16,7 +16,7 @@ Each (task, seed) run has its own directory under --out, runs side by side up
 to --jobs, and writes returns.json after every checkpoint. A killed run resumes
 from its last checkpoint.pt (saved at episode ends every --save-every steps),
 and the table is printed from whatever returns are on disk, so a sweep of
-several hours can be spread over sessions.
+several hours can be run in pieces.
 """
 
 from __future__ import annotations

@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     add_sweep_arguments(parser, "runs/kinematic_vs_dynamic[_quick]")
     args = parser.parse_args(argv)
     for model in args.models:
-        load_arm(model, "kinematic")  # a bad name or file is one line now, not a failed cell per seed later
+        load_arm(model, "kinematic")  # a bad name or file: one line before any cell starts
     out = check_backend_arguments(parser, args, "runs/kinematic_vs_dynamic" + ("_quick" if args.quick else ""))
     if args.ablation and args.no_tutorial_row:
         parser.error("--ablation adds to the tutorial-faithful row: drop --no-tutorial-row")

@@ -1,8 +1,8 @@
 """How fast the learner is, against the machine's own limit and against Stable-Baselines3.
 
-    python -m benchmarks.train_speed updates           # update samples/s against today's update and the matmul limit
+    python -m benchmarks.train_speed updates           # update samples/s against a plain baseline and the matmul limit
     python -m benchmarks.train_speed threads           # the plain command alone and beside a busy core
-    python -m benchmarks.train_speed env [--quick]     # the vector env (benchmarks/vector_speed.py)
+    python -m benchmarks.train_speed env [--quick]     # the vector env (benchmarks.vector_speed)
     pip install -e ".[bench]" && python -m benchmarks.train_speed time-to-success [--seeds 1]
     python -m benchmarks.train_speed all               # every table, in one run
 

@@ -136,7 +136,7 @@ def test_a_finished_cell_trained_under_other_agent_settings_is_refused_not_tabul
     agent = cell.agent_config().to_dict()
     (run / "config.json").write_text(json.dumps({"run": {}, "agent": agent}))
     assert finished_summary(cell, out)["total_steps"] == 60_000  # the same settings and budget: read back
-    # As a cell of 0.5.0 reads today: the actor rate did not decay in the torque mode.
+    # A cell trained when the torque mode's actor rate did not decay.
     (run / "config.json").write_text(json.dumps({"run": {}, "agent": {**agent, "actor_lr_final": None}}))
     with pytest.raises(RunMismatchError, match=r"actor_lr_final None \(wanted 0\.0001\)"):
         finished_summary(cell, out)

@@ -1,9 +1,9 @@
 """Is a trained actor only behind its critic? More actor steps against the frozen critic, then the greedy actor.
 
-    python -m benchmarks.actor_polish --checkpoint runs/n_links_0270/5-links-kinematic-ou-gamma095-s1 --updates 1000 [--lr 1e-4]
+    python -m benchmarks.probes.actor_polish --checkpoint RUN_DIR [--updates 1000] [--lr 1e-4] [--episodes 500]
 
-Evaluated with critic search (`arm_mj.evaluate --critic-search K`), a 5-link run's critic picks
-better actions than its actor gives on some goals. This loads a finished run, freezes its critic,
+Evaluated with critic search (`arm_mj.evaluate --critic-search K`), a run's critic can pick
+better actions than its actor gives. This loads a finished run, freezes its critic,
 and gives the actor `--updates` more steps of its own training loss (`DDPG.actor_step`: -Q, the
 saturation penalty, the search pull and action_l2 as the run's config sets them) on batches of the
 run's replay buffer, with Adam's saved state, at `--lr` (default: the run's final rate). Then the

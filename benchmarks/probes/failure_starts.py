@@ -1,7 +1,7 @@
 """Where held-out failures start: the evaluations of several runs of one arm, split by the
 pose each held-out episode starts from.
 
-    python -m benchmarks.failure_starts EVAL.json [EVAL.json ...] [--dls]
+    python -m benchmarks.probes.failure_starts EVAL.json [EVAL.json ...] [--dls]
 
 Each EVAL.json is what `python -m arm_mj.evaluate --checkpoint RUN --episodes N --out EVAL.json`
 wrote, all for the same arm, mode and N. Episode i starts from the pose and goal that
@@ -11,7 +11,7 @@ with its finger near the base, and must unwind before it can reach out. Printed:
 failures on curled starts and on the rest, how many runs fail each goal, and the start
 reach (the finger's distance from the base) of the goals most runs fail beside that of
 the goals none fails. `--dls` adds the damped least-squares IK reference
-(benchmarks/n_links.py) through the same env, as one more row that learned nothing.
+(arm_mj.reference.dls_policy) through the same env, as one more row that learned nothing.
 """
 
 from __future__ import annotations

@@ -9,9 +9,8 @@ kernels held to AVX2 (ATEN_CPU_CAPABILITY=avx2), MKL's (MKL_ENABLE_INSTRUCTIONS=
 and MKL told to give results independent of the thread count (MKL_CBWR=AUTO,STRICT). Each row
 also says whether the networks' matrix products agree on one thread and on two
 (agents.threads.counts_agree), which decides whether a run may change its count. Two machines
-whose digests agree train the same curve from the same seed; RESULTS.md quotes the digests of
-the machines its figures came from. Each setting runs in its own process, since
-both libraries read them once, at load.
+whose digests agree train the same curve from the same seed. Each setting runs in its own
+process, since both libraries read them once, at load.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """What a trained policy does where it fails with a joint on its stop: the actor's
 pre-tanh output on that joint and the critic's gradient along it.
 
-    python -m benchmarks.stuck_joints --checkpoint runs/n_links_060/4-links-torque-s1 --episodes 100
+    python -m benchmarks.probes.stuck_joints --checkpoint RUN_DIR [--episodes 100] [--gammas 0.95]
 
 For every held-out goal missed with a joint on one of its stops, at the last state:
 whether the greedy action presses the joint further into the stop, the actor's
@@ -10,7 +10,7 @@ pre-tanh output u there (tanh passes 1 - tanh(u)^2 of the critic's gradient: 0.0
 harder". A critic that says "let go" behind a saturated u is a frozen actor; a critic
 that says "press harder" is a critic wrong about being stuck (the true value of staying
 is about reward / (1 - gamma)). Each stuck goal is then run again from the same start
-by the planned-pose reference (benchmarks/joint_space_plan.py), and both episodes'
+by the planned-pose reference (arm_mj.reference.planned_policy), and both episodes'
 returns discounted at the learner's own gamma are compared: where the plan's is higher,
 the trap is not what the learner's objective asks for, but a learner's failure.
 `--gammas G ...` compares the same two episodes at other discounts as well: where the

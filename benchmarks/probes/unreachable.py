@@ -1,6 +1,6 @@
 """What a policy does with the tutorial's `square` goals, part of which no arm can reach.
 
-    python -m benchmarks.unreachable --checkpoint RUN_DIR [RUN_DIR ...] [--episodes 200]
+    python -m benchmarks.probes.unreachable --checkpoint RUN_DIR [RUN_DIR ...] [--pointing] [--episodes 200]
 
 Square goals are uniform over the square of side 2R around the base, as the
 tutorial drew them: the corners lie beyond the reach R, and a small disc
