@@ -24,26 +24,28 @@ def module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _from_target(node: ast.ImportFrom, module: str, is_package: bool) -> str:
-    """The module a `from X import ...` names, relative ones resolved."""
-    if not node.level:
-        return node.module
-    package = module.split(".") if is_package else module.split(".")[:-1]
-    base = ".".join(package[: len(package) - node.level + 1])
-    return f"{base}.{node.module}" if node.module else base
+def import_statements(source: str, module: str, is_package: bool):
+    """(target, names) for each import statement anywhere in `source`: `import a.b` gives
+    ("a.b", ()), `from X import m, n` gives (X, ("m", "n")), relative X resolved."""
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            yield from ((alias.name, ()) for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            target = node.module
+            if node.level:
+                package = module.split(".") if is_package else module.split(".")[:-1]
+                base = ".".join(package[: len(package) - node.level + 1])
+                target = f"{base}.{node.module}" if node.module else base
+            yield target, tuple(alias.name for alias in node.names)
 
 
 def imported_modules(source: str, module: str, is_package: bool) -> set[str]:
     """Every module named by an import statement anywhere in `source`, relative ones resolved."""
     found = set()
-    for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            target = _from_target(node, module, is_package)
-            found.add(target)
-            # `from arm_mj.env import task` names the module arm_mj.env.task.
-            found.update(f"{target}.{alias.name}" for alias in node.names)
+    for target, names in import_statements(source, module, is_package):
+        found.add(target)
+        # `from arm_mj.env import task` names the module arm_mj.env.task.
+        found.update(f"{target}.{name}" for name in names)
     return found
 
 
@@ -92,13 +94,9 @@ def dependencies(source: str, module: str, is_package: bool, modules: set[str]) 
     module P.m where there is one, else on P. A package's __init__ is not a dependency of its
     submodules: Python has begun running it before them."""
     found = set()
-    for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            target = _from_target(node, module, is_package)
-            found.update(f"{target}.{alias.name}" if f"{target}.{alias.name}" in modules else target
-                         for alias in node.names)
+    for target, names in import_statements(source, module, is_package):
+        found.update([target] if not names else
+                     (f"{target}.{name}" if f"{target}.{name}" in modules else target for name in names))
     return {name for name in found if name in modules and name != module}
 
 
