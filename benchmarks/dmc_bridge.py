@@ -37,7 +37,8 @@ from arm_mj.run.checkpoint import write_json
 from arm_mj.run.cli_support import OneLineParser, non_negative_int, positive_int, reports_errors
 from arm_mj.run.config import AGENT_DEFAULTS
 from arm_mj.run.loop import RunMismatchError, Schedule, config_changes, train_agent
-from benchmarks.sweep import BackendError, add_backend_arguments, check_backend_arguments, run_cells_from_args
+from benchmarks.sweep import (BackendError, add_backend_arguments, check_backend_arguments, check_unique,
+                              run_cells_from_args)
 
 PUBLISHED_500K = {"easy": (964, 12), "hard": (974, 16)}
 
@@ -305,6 +306,7 @@ def specs_from_args(args: argparse.Namespace) -> tuple[list[BridgeRun], Path]:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    check_unique(parser, args, "--tasks", "--checkpoints")
     if args.gamma is not None and not 0.0 <= args.gamma < 1.0:
         parser.error(f"--gamma {args.gamma} is not a discount; give one in [0, 1), e.g. 0.9")
     specs, default_out = specs_from_args(args)

@@ -22,8 +22,8 @@ import time
 
 from arm_mj.render.gl import ignore_gl_setting
 from arm_mj.run.cli_support import OneLineParser, reports_errors
-from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
-                              write_table)
+from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, check_unique, finished_cells,
+                              report_end, write_table)
 
 TUTORIAL_SETUP = (
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
@@ -101,6 +101,7 @@ def main(argv=None) -> int:
                         help="add a row per fix: the tutorial-faithful setup with that one of our changes")
     add_sweep_arguments(parser, "runs/kinematic_vs_dynamic[_quick]")
     args = parser.parse_args(argv)
+    check_unique(parser, args, "--models", "--modes")
     for model in args.models:
         load_arm(model, "kinematic")  # a bad name or file: one line before any cell starts
     out = check_backend_arguments(parser, args, "runs/kinematic_vs_dynamic" + ("_quick" if args.quick else ""))

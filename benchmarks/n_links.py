@@ -27,8 +27,8 @@ import numpy as np
 from arm_mj.reference import REFERENCES
 from arm_mj.render.gl import ignore_gl_setting
 from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
-from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
-                              write_table)
+from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, check_unique, finished_cells,
+                              report_end, write_table)
 
 QUICK_STEPS, QUICK_EPISODES = 2_000, 5
 
@@ -182,6 +182,7 @@ def main(argv=None) -> int:
                         help="write and print the reference rows (reference.csv) and stop: no cell is trained or read")
     add_sweep_arguments(parser, "runs/n_links[_quick]")
     args = parser.parse_args(argv)
+    check_unique(parser, args, "--links", "--modes")
     seeds = 1 if args.quick else args.seeds
     out = check_backend_arguments(parser, args, "runs/n_links" + ("_quick" if args.quick else ""))
     out.mkdir(parents=True, exist_ok=True)

@@ -13,10 +13,10 @@ under the sweep directory. The table scripts (`benchmarks.kinematic_vs_dynamic`,
 from benchmarks.sweep.backends import BACKENDS, run_cells
 from benchmarks.sweep.cells import FAILURE_FILE, BackendError, Cell, SweepResult, finished_summary, train_cell
 from benchmarks.sweep.options import (add_backend_arguments, add_sweep_arguments, check_backend_arguments,
-                                      finished_cells, report_end, run_cells_from_args)
+                                      check_unique, finished_cells, report_end, run_cells_from_args)
 from benchmarks.sweep.table import aggregate, iqm_interval, markdown, plot_curves, write_csv, write_table
 
 __all__ = ["BACKENDS", "FAILURE_FILE", "BackendError", "Cell", "SweepResult", "add_backend_arguments",
-           "add_sweep_arguments", "aggregate", "check_backend_arguments", "finished_cells", "finished_summary",
+           "add_sweep_arguments", "aggregate", "check_backend_arguments", "check_unique", "finished_cells", "finished_summary",
            "iqm_interval", "markdown", "plot_curves", "report_end", "run_cells", "run_cells_from_args",
            "train_cell", "write_csv", "write_table"]

@@ -57,6 +57,16 @@ def check_backend_arguments(parser: argparse.ArgumentParser, args: argparse.Name
     return Path(args.storage)
 
 
+def check_unique(parser: argparse.ArgumentParser, args: argparse.Namespace, *flags: str) -> None:
+    """A parser error for a value given twice to one of `flags` (list options): two cells of one
+    name would train into one directory."""
+    for flag in flags:
+        values = getattr(args, flag.removeprefix("--").replace("-", "_"))
+        twice = sorted({str(v) for v in values if values.count(v) > 1})
+        if twice:
+            parser.error(f"{flag} {' '.join(twice)} is given twice; give each value once")
+
+
 def directory_problem(path: Path) -> str | None:
     """Why `path` cannot be a directory this process writes files into ('<what>; <fix>'), or None.
 
