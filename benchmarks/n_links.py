@@ -24,15 +24,18 @@ from pathlib import Path
 
 import numpy as np
 
-from arm_mj.env.generate import model_name
-from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, finished_cells, report_end,
-                              write_table)
-from benchmarks.joint_space_plan import planned_policy
+from arm_mj.reference import REFERENCES
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
+from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, check_unique, finished_cells,
+                              report_end, write_table)
 
 QUICK_STEPS, QUICK_EPISODES = 2_000, 5
 
 
 def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
+    from arm_mj.env.generate import model_name
+
     budget = QUICK_STEPS if quick else None  # None: the plain command's budget for that n and mode (arm_mj.run.config.DEFAULT_STEPS)
     episodes = QUICK_EPISODES if quick else 100
     # Seed-major: a sweep stopped early has every row's first seed before any row's second.
@@ -40,43 +43,8 @@ def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
             for seed in range(seeds) for n in links for mode in modes]
 
 
-def dls_policy(env, damping: float = 0.02, posture_gain: float = 0.1):
-    """Damped least-squares IK on the env's own physics: the joint motion that moves the
-    finger straight at the goal, Δq = Jᵀ(JJᵀ + λ²I)⁻¹ Δx, plus a null-space pull of the
-    inner joints toward straight (away from their stops), as a rate command.
-
-    The rates are scaled down together to the action bound; the torque arm gets the
-    command whose steady speed is that rate (full command: 1.5 rad/s, assets/README.md)."""
-    unwrapped = env.unwrapped
-    physics, task = unwrapped.physics, unwrapped.task
-    dt, mode = physics.control_dt, physics.mode
-    top_speed = 1.0 if mode != "torque" else 1.5
-
-    def act(_observation):
-        after_base = physics.joint_points()  # elbow, ..., finger, relative to the base
-        points = np.vstack([np.zeros(2), after_base[:-1]])  # each joint's axis
-        finger, goal = after_base[-1], physics.target()
-        error = goal - finger
-        jacobian = np.stack([-(finger[1] - points[:, 1]), finger[0] - points[:, 0]])  # 2 x n, z cross r
-        inverse = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + damping**2 * np.eye(2))
-        step = inverse @ error
-        posture = -posture_gain * physics.joint_angles()
-        posture[0] = 0.0  # the shoulder has no stop to keep away from
-        step = step + (np.eye(task.n) - inverse @ jacobian) @ posture
-        rates = step / dt
-        rates /= max(1.0, np.abs(rates).max() / top_speed)
-        return (rates / top_speed).astype(np.float32)
-
-    return act
-
-
-REFERENCES = {"DLS IK": dls_policy, "planned pose": planned_policy}
-"""the analytic references, each through the same env: the finger straight at the goal (which
-joint stops can trap, as they trap a learned policy), and a planned pose reached straight
-through joint space (which they cannot: what is reachable at all, benchmarks/joint_space_plan.py)"""
-
-
 def reference_rows(links, modes, episodes: int) -> list[dict]:
+    from arm_mj.env.generate import model_name
     from arm_mj.env.gym_env import make_env
     from arm_mj.run.heldout import evaluate
 
@@ -128,7 +96,7 @@ def failure_counts(cells: list[Cell], summaries: list[dict], directory: Path, ep
         path = run / COUNTS_FILE
         cached = json.loads(path.read_text()) if path.is_file() else {}
         if (cached.get("trained_steps") != steps or cached.get("episodes") != episodes
-                or "saturated_share_after_reach" not in cached):  # counts made before 0.10.0 lack it
+                or "saturated_share_after_reach" not in cached):  # older counts lack it
             policy, env, _ = load_policy(run)
             evaluation, _ = evaluate(env, policy, episodes)
             env.close()
@@ -198,27 +166,30 @@ def plot(table: list[dict], reference: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.n_links", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--links", type=int, nargs="+", default=list(range(2, 9)), choices=range(2, 9), metavar="N")
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.n_links", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--links", type=int, nargs="+", default=list(range(2, 9)), choices=range(2, 9), metavar="N",
+                        help="arms of N links, 2 to 8 (default all)")
     parser.add_argument("--modes", nargs="+", default=["kinematic", "torque"], choices=["kinematic", "position", "torque"])
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_STEPS:,}-step cells, {QUICK_EPISODES} held-out goals, one seed: a smoke check")
-    parser.add_argument("--reference-episodes", type=int, default=None,
+    parser.add_argument("--reference-episodes", type=positive_int, default=None,
                         help="held-out goals for the reference rows (default 100; 10 with --quick)")
     parser.add_argument("--reference-only", action="store_true",
                         help="write and print the reference rows (reference.csv) and stop: no cell is trained or read")
     add_sweep_arguments(parser, "runs/n_links[_quick]")
     args = parser.parse_args(argv)
-    if args.seeds < 1:
-        parser.error("--seeds must be at least 1")
+    check_unique(parser, args, "--links", "--modes")
     seeds = 1 if args.quick else args.seeds
     out = check_backend_arguments(parser, args, "runs/n_links" + ("_quick" if args.quick else ""))
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
 
-    reference = reference_rows(args.links, args.modes, args.reference_episodes or (10 if args.quick else 100))
+    episodes = args.reference_episodes if args.reference_episodes is not None else 10 if args.quick else 100
+    reference = reference_rows(args.links, args.modes, episodes)
     with (out / "reference.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, list(reference[0]))
         writer.writeheader()

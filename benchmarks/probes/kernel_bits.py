@@ -1,6 +1,6 @@
 """Whether this machine computes the learner's numbers bit for bit as another does.
 
-    python -m benchmarks.kernel_bits
+    python -m benchmarks.probes.kernel_bits
 
 Prints a digest of the actor's weights after five fp32 updates of the default DDPG config on
 fixed data (2-link torque shapes, one torch thread), and of torch.tanh on a fixed grid, once
@@ -9,9 +9,8 @@ kernels held to AVX2 (ATEN_CPU_CAPABILITY=avx2), MKL's (MKL_ENABLE_INSTRUCTIONS=
 and MKL told to give results independent of the thread count (MKL_CBWR=AUTO,STRICT). Each row
 also says whether the networks' matrix products agree on one thread and on two
 (agents.threads.counts_agree), which decides whether a run may change its count. Two machines
-whose digests agree train the same curve from the same seed; RESULTS.md quotes the digests of
-the machines its figures came from. Each setting runs in its own process, since
-both libraries read them once, at load.
+whose digests agree train the same curve from the same seed. Each setting runs in its own
+process, since both libraries read them once, at load.
 """
 from __future__ import annotations
 
@@ -19,6 +18,8 @@ import argparse
 import os
 import subprocess
 import sys
+
+from arm_mj.run.cli_support import OneLineParser, reports_errors
 
 SETTINGS = {
     "this CPU's own kernels": {},
@@ -58,13 +59,15 @@ def digests() -> tuple[str, str, str, str]:
     return str(torch.backends.cpu.get_cpu_capability()), actor[:16], tanh[:16], "yes" if agree else "no"
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+@reports_errors
+def main(argv=None) -> int:
+    parser = OneLineParser(prog="python -m benchmarks.probes.kernel_bits", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--one", action="store_true", help=argparse.SUPPRESS)  # a child: print this process's digests
     args = parser.parse_args(argv)
     if args.one:
         print(" ".join(digests()))
-        return
+        return 0
 
     from arm_mj.run.machine import cpu_model
 
@@ -74,12 +77,13 @@ def main(argv=None) -> None:
     own = None
     for name, settings in SETTINGS.items():
         env = {k: v for k, v in os.environ.items() if k not in ("ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "MKL_CBWR")}
-        out = subprocess.run([sys.executable, "-m", "benchmarks.kernel_bits", "--one"], env={**env, **settings, "OMP_NUM_THREADS": "1"},
+        out = subprocess.run([sys.executable, "-m", "benchmarks.probes.kernel_bits", "--one"], env={**env, **settings, "OMP_NUM_THREADS": "1"},
                              capture_output=True, text=True, check=True).stdout.split()
         capability, actor, tanh, agree = out[-4:]
         own = own or actor
         print(f"| {name} | {capability} | `{actor}` | `{tanh}` | {'same' if actor == own else 'differs'} | {agree} |")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

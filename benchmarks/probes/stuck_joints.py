@@ -1,7 +1,7 @@
 """What a trained policy does where it fails with a joint on its stop: the actor's
 pre-tanh output on that joint and the critic's gradient along it.
 
-    python -m benchmarks.stuck_joints --checkpoint runs/n_links_060/4-links-torque-s1 --episodes 100
+    python -m benchmarks.probes.stuck_joints --checkpoint RUN_DIR [--episodes 100] [--gammas 0.95]
 
 For every held-out goal missed with a joint on one of its stops, at the last state:
 whether the greedy action presses the joint further into the stop, the actor's
@@ -10,7 +10,7 @@ pre-tanh output u there (tanh passes 1 - tanh(u)^2 of the critic's gradient: 0.0
 harder". A critic that says "let go" behind a saturated u is a frozen actor; a critic
 that says "press harder" is a critic wrong about being stuck (the true value of staying
 is about reward / (1 - gamma)). Each stuck goal is then run again from the same start
-by the planned-pose reference (benchmarks/joint_space_plan.py), and both episodes'
+by the planned-pose reference (arm_mj.reference.planned_policy), and both episodes'
 returns discounted at the learner's own gamma are compared: where the plan's is higher,
 the trap is not what the learner's objective asks for, but a learner's failure.
 `--gammas G ...` compares the same two episodes at other discounts as well: where the
@@ -27,6 +27,8 @@ import statistics
 import numpy as np
 import torch
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, positive_int, reports_errors
 from arm_mj.run.heldout import EVAL_SEED
 
 
@@ -84,7 +86,7 @@ def stuck_joints(agent, env, episodes: int, gammas=()) -> list[StuckJoint]:
     """The stuck joints of `agent`'s greedy policy over the first `episodes` held-out goals of
     `env`; each also compares the two episodes' returns at every discount in `gammas`."""
     from arm_mj.env.rollout import run_episode
-    from benchmarks.joint_space_plan import planned_policy
+    from arm_mj.reference import planned_policy
 
     physics, gamma = env.unwrapped.physics, agent.config.gamma
     plan = planned_policy(env)
@@ -115,16 +117,19 @@ def stuck_joints(agent, env, episodes: int, gammas=()) -> list[StuckJoint]:
     return found
 
 
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.probes.stuck_joints", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True, help="run directory or checkpoint.pt")
-    parser.add_argument("--episodes", type=int, default=100, help="held-out goals to step (default 100)")
+    parser.add_argument("--episodes", type=positive_int, default=100, help="held-out goals to step (default 100)")
     parser.add_argument("--gammas", type=float, nargs="+", default=[], metavar="G",
                         help="other discounts to compare the policy's and the planned pose's returns at")
     args = parser.parse_args(argv)
     bad = [g for g in args.gammas if not 0.0 <= g < 1.0]
     if bad:
-        parser.error(f"--gammas must lie in [0, 1), got {bad}")
+        parser.error(f"--gammas must lie in [0, 1), got {', '.join(map(str, bad))}; give discounts such as 0.95")
     torch.set_num_threads(1)
     from arm_mj.run.policy import load_policy
 

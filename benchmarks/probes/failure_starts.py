@@ -1,7 +1,7 @@
 """Where held-out failures start: the evaluations of several runs of one arm, split by the
 pose each held-out episode starts from.
 
-    python -m benchmarks.failure_starts EVAL.json [EVAL.json ...] [--dls]
+    python -m benchmarks.probes.failure_starts EVAL.json [EVAL.json ...] [--dls]
 
 Each EVAL.json is what `python -m arm_mj.evaluate --checkpoint RUN --episodes N --out EVAL.json`
 wrote, all for the same arm, mode and N. Episode i starts from the pose and goal that
@@ -11,19 +11,21 @@ with its finger near the base, and must unwind before it can reach out. Printed:
 failures on curled starts and on the rest, how many runs fail each goal, and the start
 reach (the finger's distance from the base) of the goals most runs fail beside that of
 the goals none fails. `--dls` adds the damped least-squares IK reference
-(benchmarks/n_links.py) through the same env, as one more row that learned nothing.
+(arm_mj.reference.dls_policy) through the same env, as one more row that learned nothing.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
+from arm_mj.render.gl import ignore_gl_setting
+from arm_mj.run.cli_support import OneLineParser, reports_errors
 from arm_mj.run.heldout import EVAL_SEED
+from benchmarks.evaluations import read_evaluation
 
 FOLDED_REACH = 0.4
 """a start is folded when its finger lies within this share of the arm's reach R of the base"""
@@ -72,22 +74,6 @@ def held_out_starts(model: str, mode: str, goal_mode: str, episodes: int) -> Sta
     return Starts(np.array(reach), np.array(curled), np.array(goal_radius), arm_reach)
 
 
-def read_evaluation(path) -> dict:
-    """One `arm_mj.evaluate --out` file, or an exit naming what is wrong with it."""
-    fix = "give files written by `python -m arm_mj.evaluate --checkpoint RUN --out FILE`"
-    try:
-        report = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise SystemExit(f"{path}: no such file; {fix}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise SystemExit(f"{path} is not a readable JSON file ({error}); {fix}") from None
-    needed = ("model", "mode", "goal_mode", "episodes", "episodes_detail")
-    missing = [k for k in needed if not isinstance(report, dict) or k not in report]
-    if missing:
-        raise SystemExit(f"{path} has no {', '.join(missing)}: it is not an evaluation with its episodes; {fix}")
-    return report
-
-
 def read_failures(paths) -> tuple[dict, dict[str, np.ndarray]]:
     """The shared (model, mode, goal_mode, episodes) of the evaluations and each one's failed episodes."""
     failures, setting = {}, None
@@ -97,7 +83,7 @@ def read_failures(paths) -> tuple[dict, dict[str, np.ndarray]]:
         if setting is None:
             setting = this
         elif this != setting:
-            raise SystemExit(f"{path} evaluated {this}, but {paths[0]} evaluated {setting}: give evaluations of "
+            raise ValueError(f"{path} evaluated {this}, but {paths[0]} evaluated {setting}: give evaluations of "
                              "one arm, mode and goal count")
         failures[Path(path).stem] = np.array([not e["success"] for e in report["episodes_detail"]])
     return setting, failures
@@ -106,7 +92,7 @@ def read_failures(paths) -> tuple[dict, dict[str, np.ndarray]]:
 def dls_failures(setting: dict) -> np.ndarray:
     from arm_mj.env.gym_env import make_env
     from arm_mj.run.heldout import evaluate
-    from benchmarks.n_links import dls_policy
+    from arm_mj.reference import dls_policy
 
     env = make_env(setting["model"], setting["mode"], goal_mode=setting["goal_mode"])
     try:
@@ -162,8 +148,11 @@ def folded_report(failures: dict[str, np.ndarray], starts: Starts) -> list[str]:
     return lines
 
 
+@reports_errors
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ignore_gl_setting()  # before MuJoCo is imported: nothing here renders
+    parser = OneLineParser(prog="python -m benchmarks.probes.failure_starts", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("evaluations", nargs="+", help="arm_mj.evaluate --out files, one arm, mode and goal count")
     parser.add_argument("--dls", action="store_true", help="add the DLS IK reference's failures as a row")
     args = parser.parse_args(argv)
