@@ -96,7 +96,7 @@ class DDPGConfig:
     """how much more the critic must value a candidate than the actor's action before the actor is pulled to it"""
     search_weight: float = 1.0
     """weight of the pull towards a preferred candidate, per state of the searched rows"""
-    her_fraction: float = 0.0
+    her_fraction: float = 0.5
     """share of each sampled batch whose goal is replaced by where the finger got to later in the same
     episode, hindsight experience replay's "future" goals (Andrychowicz et al., 2017; 0 = off): the critic
     learns, from every state it visited, which of the places the arm went on to reach are worth what. Needs

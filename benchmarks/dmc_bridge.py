@@ -35,7 +35,6 @@ from gymnasium import spaces
 from agents.rng import get_rng_state, set_rng_state
 from arm_mj.run.checkpoint import write_json
 from arm_mj.run.cli_support import OneLineParser, non_negative_int, positive_int, reports_errors
-from arm_mj.run.config import AGENT_DEFAULTS
 from arm_mj.run.loop import RunMismatchError, Schedule, config_changes, train_agent
 from benchmarks.sweep import (BackendError, add_backend_arguments, check_backend_arguments, check_unique,
                               run_cells_from_args)
@@ -43,13 +42,12 @@ from benchmarks.sweep import (BackendError, add_backend_arguments, check_backend
 PUBLISHED_500K = {"easy": (964, 12), "hard": (974, 16)}
 
 BRIDGE_AGENT = (("gamma", 0.99), ("n_step", 3), ("batch_size", 512), ("updates_per_step", 0.5),
-                ("saturation_l2", AGENT_DEFAULTS["saturation_l2"]))
+                ("her_fraction", 0.0))
 """The bridge's own DDPGConfig fields, the same learner otherwise. reacher acts every 0.02 s for
 1,000 steps and pays only inside the target: gamma 0.99 looks about 2 s ahead where the arm
 task's 0.9 looks 0.2 s; 3-step returns carry the rare reward back 3 steps per update; one update
 of 512 per 2 transitions gives one env the arm task's samples per transition (4,096 per 16) in 8
-times the gradient steps; and the arm command's saturation penalty keeps the actor's outputs out
-of the flat ends of its tanh."""
+times the gradient steps; and no hindsight goals, as the suite's task has no goal to relabel."""
 
 
 class DmControlEnv(gym.Env):

@@ -20,19 +20,21 @@ from __future__ import annotations
 import argparse
 import time
 
+from agents.config import ADDITIONS
 from arm_mj.render.gl import ignore_gl_setting
 from arm_mj.run.cli_support import OneLineParser, reports_errors
 from benchmarks.sweep import (Cell, add_sweep_arguments, check_backend_arguments, check_unique, finished_cells,
                               report_end, write_table)
 
 TUTORIAL_SETUP = (
+    *ADDITIONS.items(),
     ("noise", "none"), ("bootstrap_terminations", True), ("learning_starts", 30_000),
     ("actor_hidden", (300,)), ("critic_hidden", (300,)), ("batch_size", 32), ("buffer_size", 30_000),
     ("gamma", 0.9), ("tau", 0.01), ("obs_norm", False), ("updates_per_step", 1), ("bf16", False),
 )
 """the tutorial's DDPG: no exploration noise, done never masked, learning once 30,000 transitions
-are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32; its cells leave out the
-plain command's agent defaults, so both learning rates stay at DDPGConfig's 1e-3, with no decay"""
+are stored (its MEMORY_CAPACITY), one hidden layer of 300 units, batch 32, and none of the plain
+learner's additions (agents.config.ADDITIONS), so both learning rates stay at 1e-3, with no decay"""
 
 
 FIXES = (
@@ -41,11 +43,13 @@ FIXES = (
     ("+early-learning", ("learning_starts", "buffer_size")),
     ("+our-networks-batch", ("actor_hidden", "critic_hidden", "batch_size", "updates_per_step", "bf16")),
     ("+obs-norm", ("obs_norm",)),
-    ("+actor-decay-random-eps", ("actor_lr_final", "actor_lr_decay_updates", "random_eps")),
+    ("+actor-decay", ("actor_lr_final", "actor_lr_decay_updates")),
     ("+saturation-penalty", ("saturation_l2",)),
+    ("+held-uniform-search", ("random_eps", "random_repeat", "search_candidates")),
+    ("+hindsight", ("her_fraction",)),
 )
 """our changes to the tutorial's DDPG, as the config fields each one sets: an ablation row
-takes TUTORIAL_SETUP and sets one group to the plain command's kinematic-mode value"""
+takes TUTORIAL_SETUP and sets one group to the plain learner's value"""
 
 
 def _with_fix(agent: tuple, fields: tuple) -> tuple:
@@ -53,7 +57,7 @@ def _with_fix(agent: tuple, fields: tuple) -> tuple:
 
     from arm_mj.run.config import default_agent_config
 
-    ours = dataclasses.asdict(default_agent_config("kinematic"))
+    ours = dataclasses.asdict(default_agent_config())
     merged = dict(agent)
     merged.update({name: ours[name] for name in fields})
     return tuple(merged.items())
@@ -74,12 +78,12 @@ def cells_for(models, modes, seeds: int, quick: bool, tutorial_row: bool, ablati
         shrink = _learning_sooner if quick else (lambda agent: agent)
         agent = shrink(TUTORIAL_SETUP)
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="tutorial-faithful two_link kinematic",
-                       agent=agent, eval_episodes=episodes, mode_defaults=False, num_envs=1) for seed in range(seeds)]
+                       agent=agent, eval_episodes=episodes, num_envs=1) for seed in range(seeds)]
         cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label="ours two_link kinematic square",
                        eval_episodes=episodes) for seed in range(seeds)]
         if ablation:
             cells += [Cell("two_link", "kinematic", seed, budget, goal_mode="square", label=f"tutorial-faithful {fix}",
-                           agent=shrink(_with_fix(TUTORIAL_SETUP, fields)), eval_episodes=episodes, mode_defaults=False,
+                           agent=shrink(_with_fix(TUTORIAL_SETUP, fields)), eval_episodes=episodes,
                            num_envs=1)
                       for fix, fields in FIXES for seed in range(seeds)]
     return cells

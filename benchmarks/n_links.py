@@ -36,7 +36,7 @@ QUICK_STEPS, QUICK_EPISODES = 2_000, 5
 def cells_for(links, modes, seeds: int, quick: bool) -> list[Cell]:
     from arm_mj.env.generate import model_name
 
-    budget = QUICK_STEPS if quick else None  # None: the plain command's budget for that n and mode (arm_mj.run.config.DEFAULT_STEPS)
+    budget = QUICK_STEPS if quick else None  # None: the plain command's budget (arm_mj.run.config.default_steps)
     episodes = QUICK_EPISODES if quick else 100
     # Seed-major: a sweep stopped early has every row's first seed before any row's second.
     return [Cell(model_name(n), mode, seed, budget, eval_episodes=episodes, label=f"{n} links {mode}")

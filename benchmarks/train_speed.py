@@ -158,7 +158,7 @@ def updates(args) -> None:
         f"defaults: batch {default.batch_size}, bf16 {uses_bf16(default, torch.device('cpu'))}": default,
         "bf16, batch 4096": DDPGConfig(batch_size=4096, bf16=True),
         # What the plain command trains with: the actor-rate decay and the saturation penalty on top.
-        "the plain command's agent (2-link torque)": default_agent_config("torque"),
+        "the plain command's agent (2-link torque)": default_agent_config(),
         # The layer-norm option, and what it costs.
         "the defaults with layer norm (--norm layer)": DDPGConfig(norm="layer"),
         UNFUSED + "the layer-norm update": DDPGConfig(norm="layer"),
@@ -250,7 +250,7 @@ def _time_to_success_ours(budget: int, every: int, threshold: float, seed: int) 
         return summary["success_rate"] >= threshold
 
     with tempfile.TemporaryDirectory() as out:
-        train_agent(lambda: make_vector_env("two_link", "torque", 16), default_agent_config("torque"),
+        train_agent(lambda: make_vector_env("two_link", "torque", 16), default_agent_config(),
                     HeldOutEvaluator(make_env("two_link", "torque"), 100, lambda: make_env("two_link", "torque")), out,
                     Schedule.every(budget, every, 10**9), seed=seed, device="cpu", buffer_capacity=budget,
                     progress=False, on_evaluation=record)
@@ -268,7 +268,7 @@ def _time_to_success_sb3(budget: int, every: int, threshold: float, seed: int) -
     from arm_mj.run.config import default_agent_config
 
     # SB3 takes one constant learning rate: ours decays the actor's, theirs keeps actor_lr.
-    cfg, num_envs = default_agent_config("torque"), 16
+    cfg, num_envs = default_agent_config(), 16
     assert cfg.actor_lr == cfg.critic_lr and cfg.actor_hidden == cfg.critic_hidden  # SB3 takes one of each
     envs = make_vec_env(ENV_ID, n_envs=num_envs, seed=seed)
     eval_env = gym.make(ENV_ID)

@@ -169,7 +169,7 @@ def test_where_the_counts_disagree_the_run_stays_on_one_thread_and_says_why(tmp_
     probed = []
     monkeypatch.setattr(training, "counts_agree",
                         lambda threads, batch, chains, bf16: probed.append((threads, batch, chains, bf16)) or False)
-    agent_cfg = default_agent_config("kinematic", batch_size=512, learning_starts=320)
+    agent_cfg = default_agent_config(batch_size=512, learning_starts=320)
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
@@ -211,7 +211,7 @@ def test_a_run_whose_tuner_switches_threads_every_few_updates_trains_the_same_ru
     # A tuner that probes every 3 updates and so changes the count all the time.
     monkeypatch.setattr(training, "ThreadTuner",
                         functools.partial(ThreadTuner, first_period=3, max_period=3, probe_updates=2, recent=2))
-    agent_cfg = default_agent_config("kinematic", batch_size=512, learning_starts=320)
+    agent_cfg = default_agent_config(batch_size=512, learning_starts=320)
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:

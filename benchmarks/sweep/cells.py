@@ -32,8 +32,6 @@ class Cell:
     agent: tuple = ()
     """DDPGConfig overrides as (name, value) pairs"""
     eval_episodes: int = 100
-    mode_defaults: bool = True
-    """apply the plain command's agent defaults (default_agent_config) under `agent` (False: DDPGConfig's own)"""
     num_envs: int | None = None
     """arms stepped together (None: the plain command's default)"""
     checkpoint_every: int | None = None
@@ -54,11 +52,9 @@ class Cell:
         return TrainConfig(model=self.model, mode=self.mode, total_steps=self.total_steps).resolved().total_steps
 
     def agent_config(self):
-        from agents import DDPGConfig
         from arm_mj.run.config import default_agent_config
 
-        overrides = dict(self.agent)
-        return default_agent_config(self.mode, self.model, **overrides) if self.mode_defaults else DDPGConfig(**overrides)
+        return default_agent_config(**dict(self.agent))
 
 
 def finished_summary(cell: Cell, directory: str | Path) -> dict | None:
