@@ -2,12 +2,11 @@
 
 Under bf16 autocast on the CPU, `nn.Linear` then `nn.ReLU` is an addmm and a separate pass
 over its (batch x 512) output. At batch 4096 that output (4 MB in bf16) does not fit the
-core's cache, and the bf16 ReLU pass cost nearly as much as the matrix product (first layer:
-1.8 ms unfused against 0.64 ms fused, on this machine). oneDNN applies the bias and the ReLU
-as post-ops of its matmul, the way inductor does for inference. The backward pass is written
-out with the ops autograd uses for addmm and ReLU (`threshold_backward`, `g @ w`, `g.t() @ x`,
-`g.sum(0)`), so gradients, and with them whole training runs, are bit-identical to the unfused
-layers (tested).
+core's cache, so the bf16 ReLU pass can cost nearly as much as the matrix product. oneDNN
+applies the bias and the ReLU as post-ops of its matmul, the way inductor does for inference.
+The backward pass is written out with the ops autograd uses for addmm and ReLU
+(`threshold_backward`, `g @ w`, `g.t() @ x`, `g.sum(0)`), so gradients, and with them whole
+training runs, are bit-identical to the unfused layers (tested).
 """
 from __future__ import annotations
 
@@ -60,10 +59,10 @@ def _relu_backward(grad: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     """threshold_backward(grad, y, 0) for bf16 ReLU outputs y, on their bits as int16.
 
     A bf16 is positive exactly when its int16 bits are (sign bit clear, not +0), so the
-    int16 op keeps the same elements and copies them bit for bit; torch's integer kernel
-    ran it 1.8x as fast as the bf16 one at 4096 x 512 here (461 against 828 us). Only NaNs can
-    differ: a NaN gradient keeps its payload here (the bf16 kernel rewrites it), and a NaN output
-    with its sign bit set would be dropped (a ReLU does not output one)."""
+    int16 op keeps the same elements and copies them bit for bit, and torch's integer kernel
+    is the faster one. Only NaNs can differ: a NaN gradient keeps its payload here (the bf16
+    kernel rewrites it), and a NaN output with its sign bit set would be dropped (a ReLU does
+    not output one)."""
     if grad.dtype != torch.bfloat16 or y.dtype != torch.bfloat16:
         return torch.ops.aten.threshold_backward(grad, y, 0)
     bits = torch.ops.aten.threshold_backward(grad.view(torch.int16), y.view(torch.int16), 0)

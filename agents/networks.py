@@ -52,8 +52,8 @@ class MLP(nn.Sequential):
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, norm: str = "none") -> MLP:
     layers: list[nn.Module] = []
     for width in hidden:
-        # In place: the same gradients (ReLU backward reads its output), and 1.25x the update
-        # samples/s at batch 4096 in bf16 here, from one less activation-sized write per layer.
+        # In place: the same gradients (ReLU backward reads its output), and one less
+        # activation-sized write per layer, which speeds the update up.
         layers += [nn.Linear(in_dim, width), _norm_layer(norm, width), nn.ReLU(inplace=True)]
         in_dim = width
     final = nn.Linear(in_dim, out_dim)

@@ -128,11 +128,9 @@ class HeldUniform:
     (Dabney, Ostrovski and Barreto, 2021). An env that starts a uniform action keeps it for a
     duration drawn from a zeta distribution, P(k) proportional to k^-exponent, at most `max_steps`.
 
-    Why it was tried: a joint pressed on its stop unfolds only under many steps of the same push,
-    and single uniform steps among policy steps are undone by the policy's next ones. On the 4-link
-    kinematic arm it gained at 600k, but on goals from uncurled starts, not from the wound-up ones
-    (benchmarks/RESULTS.md, "0.20.0"). The draws use the caller's generator, so the agent's stream
-    (and a resume) decides them."""
+    A joint pressed on its stop unfolds only under many steps of the same push, which single
+    uniform steps among policy steps do not give. The draws use the caller's generator, so the
+    agent's stream (and a resume) decides them."""
 
     def __init__(self, exponent: float, max_steps: int):
         self.exponent, self.max_steps = float(exponent), int(max_steps)

@@ -1,18 +1,14 @@
 """The learner's CPU thread count, picked while it trains by timing its own updates.
 
-On this project's 2-core machine two torch threads ran the default update 1.3x as fast as
-one when the machine was otherwise idle, and the plain command at a fifth to a sixth of one
-thread's speed when another process kept one core busy: OpenMP waits on a thread the
-scheduler has taken away (benchmarks/RESULTS.md, "0.15.0"). Neither count is
-right for both cases, and a user's machine can change between them mid-run. Where a DDPG
+More threads speed the update up on an idle machine and slow it down by several times beside a
+process that keeps a core busy (OpenMP waits on a thread the scheduler has taken away), and a
+user's machine can change between the two mid-run, so no fixed count suits both. Where a DDPG
 update gives the same numbers on any thread count, the count can change at any update without
-changing what is learned, and this picks it by measurement. That holds where the matrix
-products do: on the AMD EPYC (Zen 3) and the AMX Xeon this project trained on, not on an
-AVX-512 Xeon, whose MKL splits a weight gradient's batch sum between threads unless told to
-keep results independent of the count (MKL_CBWR=AUTO,STRICT, which changes its one-thread
-numbers too: benchmarks/RESULTS.md, "0.22.0"), nor in bf16 on an AMD EPYC with AVX512-BF16
-(Zen 5), whose oneDNN splits the first layers' weight gradients (RESULTS, "0.26.0"). `counts_agree`
-tells them apart, in the update's own precision, before a run tunes.
+changing what is learned, and this picks it by measurement. That holds only where the matrix
+products do: some kernels split a batch sum between threads (MKL's fp32 weight gradients on
+AVX-512 Xeons unless MKL_CBWR=AUTO,STRICT, oneDNN's bf16 first-layer weight gradients on AMD
+CPUs with AVX512-BF16). `counts_agree` tells them apart, in the update's own precision, before a
+run tunes.
 """
 from __future__ import annotations
 
@@ -126,8 +122,8 @@ def _cancelling(batch: int, widths: tuple[int, int], gen, dtype):
     row, with the same row of g there, so g.T @ x sums to zero exactly, and g_signed's rows cancel
     the same way for its sum over the batch. Each partial sum a kernel forms is far from the
     total, so its rounding error is the result, and another order of the sum (a split between
-    threads) shows in thousands of elements even in bf16. On random rows the rounding to bf16
-    hides it: a random probe missed the split that six updates revealed (RESULTS, "0.26.0")."""
+    threads) shows in thousands of elements even in bf16, where on random rows the rounding to
+    bf16 hides it."""
     import torch
 
     half, extra = divmod(batch, 2)
@@ -146,10 +142,8 @@ def counts_agree(max_threads: int, batch: int, chains: Sequence[Sequence[int]], 
     ..., output) at `batch` rows: the forward product, the input gradient, the weight gradient
     and the bias gradient, whose sums over the batch are what a kernel may split between threads.
     `bf16`: in the precision a bf16 update runs them in (bf16 operands, and oneDNN's fused
-    forward where this torch has it), whose kernels split other products than fp32's: on an AMD
-    EPYC with AVX512-BF16 the first layers' weight gradients (9 to 16 inputs, batch 4096) do, and
-    its fp32 products do not (benchmarks/RESULTS.md, "0.26.0"). Well under a second; the
-    caller's thread count is restored."""
+    forward where this torch has it), whose kernels may split other products than fp32's. Well
+    under a second; the caller's thread count is restored."""
     import torch
 
     from agents import fused
