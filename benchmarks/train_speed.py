@@ -347,6 +347,12 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "threshold", 1.0) > 1.0:
         parser.error(f"--threshold {args.threshold} is not a success rate; give one in (0, 1], e.g. 0.9")
+    if args.what in ("time-to-success", "all"):
+        import importlib.util
+
+        if importlib.util.find_spec("stable_baselines3") is None:
+            parser.error("time-to-success compares with Stable-Baselines3, which is not installed; "
+                         "pip install -e \".[bench]\" first")
     steps = {"updates": [updates], "threads": [threads], "env": [env], "time-to-success": [time_to_success],
              "all": [updates, env, threads, time_to_success]}[args.what]
     for step in steps:

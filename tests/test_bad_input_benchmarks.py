@@ -195,3 +195,13 @@ def test_n_links_reference_only_renders_nothing_and_minds_no_mujoco_gl(tmp_path)
     assert "Traceback" not in result.stderr
     assert "| 2 links kinematic | planned pose | 1 | 100.0% |" in result.stdout
     assert (out / "reference.csv").read_text().count("\n") == 3  # the header and both references
+
+
+def test_time_to_success_without_stable_baselines3_says_so_before_training(capsys, monkeypatch):
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "stable_baselines3" else find_spec(name, *a))
+    line = _error_line(capsys, "benchmarks.train_speed", ["time-to-success", "--budget", "100"])
+    assert "Stable-Baselines3, which is not installed" in line and '.[bench]' in line
