@@ -94,7 +94,8 @@ def check_fields(report: dict, path, fields) -> None:
 
 
 def read_rows(paths) -> dict[tuple, dict[str, dict]]:
-    """The evaluations grouped by their (model, mode, goal_mode, episodes), each by file stem."""
+    """The evaluations grouped by their (model, mode, goal_mode, episodes, goal set), each by file stem; a
+    file without a goal set was written before there were two, on the test goals."""
     groups: dict[tuple, dict[str, dict]] = {}
     seen = set()
     for path in paths:
@@ -107,7 +108,10 @@ def read_rows(paths) -> dict[tuple, dict[str, dict]]:
             raise ValueError(f"{path} has no {', '.join(missing)}: it was written by an older arm_mj.evaluate; "
                              f"evaluate the run again with `python -m arm_mj.evaluate --checkpoint RUN --out {path}`")
         check_fields(report, path, FIGURES)
-        group = groups.setdefault(tuple(report[k] for k in SETTING), {})
+        goal_set = report.get("goal_set", "test")
+        if goal_set not in ("test", "validation"):
+            raise ValueError(f"{path}: goal_set is {goal_set!r}, not test or validation; {FIX}, or mend the field by hand")
+        group = groups.setdefault((*(report[k] for k in SETTING), goal_set), {})
         # Files of one name in different folders (each run's own eval.json) go by their paths.
         group[Path(path).stem if Path(path).stem not in group else str(path)] = report
     return groups
@@ -117,10 +121,10 @@ def file_markdown(groups: dict[tuple, dict[str, dict]]) -> str:
     lines = ["| evaluation | arm, mode | goals | success | median steps to success | never / not held / on a stop "
              "| reached | exits per episode | final distance (cm) |",
              "|---|---|---:|---:|---:|---|---:|---:|---:|"]
-    for (model, mode, _, episodes), reports in groups.items():
+    for (model, mode, _, episodes, goal_set), reports in groups.items():
         for name, r in reports.items():
             steps = "–" if r["median_steps_to_success"] is None else f"{r['median_steps_to_success']:.0f}"
-            lines.append(f"| {name} | {model} {mode} | {episodes} | {100 * r['success_rate']:.1f} % | {steps} "
+            lines.append(f"| {name} | {model} {mode} | {episodes} {goal_set} | {100 * r['success_rate']:.1f} % | {steps} "
                          f"| {r['failures_never_reached']} / {r['failures_reached_not_held']} / "
                          f"{r['failures_ended_at_joint_limit']} | {100 * r['reached_share']:.1f} % "
                          f"| {r['mean_exits_after_reach']:.2f} | {100 * r['mean_final_distance']:.2f} |")
@@ -128,14 +132,14 @@ def file_markdown(groups: dict[tuple, dict[str, dict]]) -> str:
 
 
 def aggregate(groups: dict[tuple, dict[str, dict]]) -> list[dict]:
-    """One row per (arm, mode, goal mode, goal count): the IQM over its files and its interval
+    """One row per (arm, mode, goal mode, goal count, goal set): the IQM over its files and its interval
     (None with one file: a bootstrap of one run has no spread to show)."""
     table = []
-    for (model, mode, goal_mode, episodes), reports in groups.items():
+    for (model, mode, goal_mode, episodes, goal_set), reports in groups.items():
         success = [r["success_rate"] for r in reports.values()]
         iqm, low, high = iqm_interval(success) if len(success) > 1 else (success[0], None, None)
         steps = [r["median_steps_to_success"] for r in reports.values() if r["median_steps_to_success"] is not None]
-        table.append({"model": model, "mode": mode, "goal_mode": goal_mode, "episodes": episodes,
+        table.append({"model": model, "mode": mode, "goal_mode": goal_mode, "episodes": episodes, "goal_set": goal_set,
                       "runs": len(success), "success": success, "success_iqm": iqm,
                       "success_iqm_low": low, "success_iqm_high": high,
                       "median_steps_to_success": float(np.median(steps)) if steps else None})
@@ -151,7 +155,7 @@ def row_markdown(table: list[dict]) -> str:
             f"[{100 * r['success_iqm_low']:.1f}, {100 * r['success_iqm_high']:.1f}]")
         steps = "–" if r["median_steps_to_success"] is None else f"{r['median_steps_to_success']:.0f}"
         per_run = " / ".join(f"{100 * s:.1f}" for s in r["success"])
-        lines.append(f"| {r['model']} {r['mode']} | {r['episodes']} | {r['runs']} | {per_run} % "
+        lines.append(f"| {r['model']} {r['mode']} | {r['episodes']} {r['goal_set']} | {r['runs']} | {per_run} % "
                      f"| {100 * r['success_iqm']:.1f} % {interval} | {steps} |")
     return "\n".join(lines)
 

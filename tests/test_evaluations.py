@@ -25,22 +25,36 @@ def test_a_row_per_file_and_the_iqm_over_seeds_per_arm_and_mode(tmp_path, capsys
     kinematic = _evaluation(tmp_path / "k0.json", 0.556, mode="kinematic", steps=None)
     assert evaluations.main(torque + [kinematic]) == 0
     out = capsys.readouterr().out
-    assert "| t0 | seven_link torque | 500 | 71.6 % | 68 | 102 / 40 / 30 | 83.8 % | 16.01 | 4.53 |" in out
-    assert "| k0 | seven_link kinematic | 500 | 55.6 % | – | 182 / 40 / 30 |" in out
+    assert "| t0 | seven_link torque | 500 test | 71.6 % | 68 | 102 / 40 / 30 | 83.8 % | 16.01 | 4.53 |" in out
+    assert "| k0 | seven_link kinematic | 500 test | 55.6 % | – | 182 / 40 / 30 |" in out
     # Three runs: the IQM cuts nothing and is their mean; the interval lies within them.
-    row = next(line for line in out.splitlines() if line.startswith("| seven_link torque | 500 | 3 |"))
+    row = next(line for line in out.splitlines() if line.startswith("| seven_link torque | 500 test | 3 |"))
     assert "71.6 / 66.8 / 70.8 %" in row
     assert f"| {100 * np.mean([0.716, 0.668, 0.708]):.1f} % [" in row
     low, high = (float(x) for x in row.split("[")[1].split("]")[0].split(", "))
     assert 66.8 <= low < 69.7 < high <= 71.6
-    assert "| seven_link kinematic | 500 | 1 | 55.6 % | 55.6 % one run: no interval | – |" in out
+    assert "| seven_link kinematic | 500 test | 1 | 55.6 % | 55.6 % one run: no interval | – |" in out
 
 
 def test_the_rows_keep_goal_counts_apart(tmp_path, capsys):
     files = [_evaluation(tmp_path / "a.json", 0.7), _evaluation(tmp_path / "b.json", 0.6, episodes=100)]
     assert evaluations.main(files) == 0
     out = capsys.readouterr().out
-    assert "| seven_link torque | 500 | 1 |" in out and "| seven_link torque | 100 | 1 |" in out
+    assert "| seven_link torque | 500 test | 1 |" in out and "| seven_link torque | 100 test | 1 |" in out
+
+
+def test_the_rows_keep_goal_sets_apart(tmp_path, capsys):
+    test = _evaluation(tmp_path / "a.json", 0.7)  # written before goal sets: the test goals
+    validation = tmp_path / "b.json"
+    _evaluation(validation, 0.6)
+    validation.write_text(json.dumps({**json.loads(validation.read_text()), "goal_set": "validation"}))
+    assert evaluations.main([test, str(validation)]) == 0
+    out = capsys.readouterr().out
+    assert "| seven_link torque | 500 test | 1 | 70.0 %" in out
+    assert "| seven_link torque | 500 validation | 1 | 60.0 %" in out
+    validation.write_text(json.dumps({**json.loads(validation.read_text()), "goal_set": "train"}))
+    with pytest.raises(ValueError, match="goal_set is 'train', not test or validation"):
+        evaluations.read_rows([str(validation)])
 
 
 def test_the_figure_draws_bundled_arms_with_intervals(tmp_path, capsys):
