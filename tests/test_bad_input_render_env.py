@@ -342,7 +342,6 @@ def test_gif_frames_last_one_over_fps(tmp_path):
     (dict(goal_mode="fixed", goal=(0.1, 0.0, 0.0)), r"goal must be two numbers \(x, y\)"),
     (dict(goal_mode="fixed", goal=(0.1,)), "goal must be two numbers"),
     (dict(goal_mode="fixed", goal="here"), "goal must be two numbers"),
-    (dict(goal_mode="fixed", goal=None), "goal must be two numbers"),
     (dict(goal_mode="moving", goal_speed=math.nan), "goal_speed must be a finite number > 0 for goal_mode 'moving'"),
     (dict(goal_mode="moving", goal_speed=0.0), "goal_speed must be a finite number > 0"),
     (dict(goal_mode="moving", goal_speed=-0.05), "goal_speed must be a finite number > 0"),

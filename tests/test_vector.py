@@ -293,7 +293,7 @@ def test_reset_options_place_every_arm():
     obs, info = vec.reset(seed=0, options={"goal": (0.19, 0.01), "joint_angles": [0.0, 0.0]})
     np.testing.assert_allclose(obs[:, :4], [[0.5, 0.0, 1.0, 0.0]] * 2, atol=1e-15)  # elbow, finger / R
     assert info["on_goal"].all() and info["distance"] == pytest.approx([0.01 * np.sqrt(2)] * 2)
-    with pytest.raises(ValueError, match="not finite"):
+    with pytest.raises(ValueError, match="contains NaN or infinity"):
         vec.reset(options={"joint_angles": [np.nan, 0.0]})
 
 

@@ -7,6 +7,7 @@ one call are the Gymnasium vector env (arm_mj.env.vector), on the same task."""
 from __future__ import annotations
 
 import collections
+import numbers
 
 import dm_env
 import numpy as np
@@ -17,10 +18,9 @@ from arm_mj.env.models import load_arm
 from arm_mj.env.physics import ArmPhysics
 from arm_mj.env.registration import default_time_limit
 from arm_mj.env.step import advance
-from arm_mj.env.task import ReachTask
+from arm_mj.env.task import CONTROL_DT, ReachOptions, ReachTask
 
-CONTROL_DT = 0.1
-"""the tutorial's dt: one action every 0.1 s in every mode, so the modes compare like for like"""
+__all__ = ["CONTROL_DT", "ReachEnvironment", "build", "load"]
 
 
 class ReachEnvironment(dm_env.Environment):
@@ -34,6 +34,12 @@ class ReachEnvironment(dm_env.Environment):
     """
 
     def __init__(self, physics: ArmPhysics, task: ReachTask, time_limit_steps: int, flat_observation: bool = False):
+        if (isinstance(time_limit_steps, bool) or not isinstance(time_limit_steps, numbers.Integral)
+                or time_limit_steps < 1):
+            raise ValueError(f"time_limit_steps must be a whole number of steps >= 1, got {time_limit_steps!r}: "
+                             f"pass e.g. {100 * task.n}, or None for 100 per joint")
+        if not isinstance(flat_observation, bool):
+            raise ValueError(f"flat_observation must be True or False, got {flat_observation!r}: pass a bool")
         self.physics, self.task = physics, task
         self.time_limit_steps = int(time_limit_steps)
         self.n_sub_steps = control.compute_n_steps(physics.control_dt, physics.timestep())
@@ -82,20 +88,13 @@ class ReachEnvironment(dm_env.Environment):
         return self.physics.timestep() * self.n_sub_steps
 
 
-def build(
-    model: str = "two_link",
-    mode: str = "torque",
-    *,
-    control_dt: float = CONTROL_DT,
-    physics_dt: float | None = None,
-    seed=None,
-    **task_kwargs,
-) -> tuple[ArmPhysics, ReachTask]:
-    """Physics and task for `model` in `mode`: the one construction both environments use."""
+def build(model: str = "two_link", mode: str = "torque", options: ReachOptions | None = None,
+          seed=None) -> tuple[ArmPhysics, ReachTask]:
+    """Physics and task for `model` in `mode` with `options`: the one construction every environment uses."""
+    options = ReachOptions() if options is None else options
     arm = load_arm(model, mode)
-    physics = ArmPhysics.from_arm(arm, control_dt=control_dt, physics_dt=physics_dt)
-    task = ReachTask(arm, random=seed, **task_kwargs)
-    return physics, task
+    physics = ArmPhysics.from_arm(arm, control_dt=options.control_dt, physics_dt=options.physics_dt)
+    return physics, ReachTask(arm, options, random=seed)
 
 
 def load(
@@ -105,16 +104,16 @@ def load(
     time_limit_steps: int | None = None,
     flat_observation: bool = False,
     seed=None,
-    control_dt: float = CONTROL_DT,
-    physics_dt: float | None = None,
-    **task_kwargs,
+    **options,
 ) -> ReachEnvironment:
     """A dm_env environment, as `dm_control.suite.load` gives one.
 
     `model` is a bundled name or an MJCF path, `mode` kinematic / position /
-    torque; `task_kwargs` go to `ReachTask` (goal_mode, goal, goal_speed,
-    hold_steps, reward, velocities, curled_starts). `seed` seeds the task's RandomState.
+    torque; `options` are `ReachOptions`' (goal_mode, goal, goal_speed, hold_steps,
+    reward, velocities, goal_size, curled_starts, control_dt, physics_dt). `seed`
+    seeds the task's RandomState. The time limit is 100 steps per joint unless
+    `time_limit_steps` is given.
     """
-    physics, task = build(model, mode, control_dt=control_dt, physics_dt=physics_dt, seed=seed, **task_kwargs)
+    physics, task = build(model, mode, ReachOptions.of(**options), seed=seed)
     steps = default_time_limit(task.n) if time_limit_steps is None else time_limit_steps
     return ReachEnvironment(physics, task, steps, flat_observation=flat_observation)

@@ -8,11 +8,11 @@ import numpy as np
 from dm_control.rl import control
 from gymnasium import spaces
 
-from arm_mj.env.dm_environment import CONTROL_DT, build
+from arm_mj.env.dm_environment import build
 from arm_mj.env.models import load_arm
 from arm_mj.env.registration import GENERIC_ID, default_time_limit
 from arm_mj.env.step import advance
-from arm_mj.env.task import TUTORIAL_GOAL
+from arm_mj.env.task import CONTROL_DT, ReachOptions, check_seed
 
 
 class ArmReachEnv(gym.Env):
@@ -60,27 +60,29 @@ class ArmReachEnv(gym.Env):
     side 2R (the tutorial's goals, unreachable corners included); `moving`, on
     a circle about the base at `goal_speed` m/s.
     `reset(options={"goal": (x, y), "joint_angles": [...]})` starts from a
-    given goal and pose.
+    given goal and pose: two finite numbers, and one finite angle per joint
+    inside its range; any other key, length or value raises `ValueError`.
 
     ## Episode End
 
     Termination: the hold rule, `hold_steps` + 1 consecutive on-goal steps
     (`info["is_success"]`); never for `moving`. Truncation: the time limit
-    (`max_episode_steps`: 200 steps for 2 links, 300 for 3), or a diverged
+    (`max_episode_steps`: 100 steps per joint), or a diverged
     simulation (`info["diverged"]`, with a `DivergenceWarning`).
 
     ## Arguments
 
     | argument | default | meaning |
     |---|---|---|
-    | model | "two_link" | bundled arm name or path to an MJCF arm |
+    | model | "two_link" | bundled arm name or path to an MJCF arm (a bundled id's arm, or one with its number of joints) |
     | mode | "torque" | kinematic, position or torque |
     | goal_mode | "random" | random, fixed, square or moving |
-    | goal | (-0.1, -0.1) | the fixed goal (m), the tutorial's |
+    | goal | None | the fixed goal (m) for goal_mode "fixed" (None: the tutorial's, (-0.1, -0.1)); an error with another goal_mode |
     | goal_speed | 0.05 | speed of the moving goal (m/s) |
     | hold_steps | 50 | the hold rule's count |
     | reward | "tutorial" | tutorial or tolerance |
-    | velocities | None | append joint velocities (None: in the dynamic modes) |
+    | velocities | None | append joint velocities: True, False or None (in the dynamic modes) |
+    | goal_size | 0.04 | side of the goal square (m) |
     | curled_starts | 0.0 | share of episodes that start curled, every limited joint bent one way (a training option) |
     | control_dt | 0.1 | seconds per action |
     | physics_dt | None | MuJoCo timestep in the dynamic modes (None: the model's, 5 ms) |
@@ -99,35 +101,17 @@ class ArmReachEnv(gym.Env):
         model: str = "two_link",
         mode: str = "torque",
         *,
-        goal_mode: str = "random",
-        goal=TUTORIAL_GOAL,
-        goal_speed: float = 0.05,
-        hold_steps: int = 50,
-        reward: str = "tutorial",
-        velocities: bool | None = None,
-        curled_starts: float = 0.0,
-        control_dt: float = CONTROL_DT,
-        physics_dt: float | None = None,
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
         camera: str = "top",
+        **options,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode '{render_mode}' is not supported: use 'rgb_array' or None")
-        self.physics, self.task = build(
-            model,
-            mode,
-            control_dt=control_dt,
-            physics_dt=physics_dt,
-            goal_mode=goal_mode,
-            goal=goal,
-            goal_speed=goal_speed,
-            hold_steps=hold_steps,
-            reward=reward,
-            velocities=velocities,
-            curled_starts=curled_starts,
-        )
+        options = ReachOptions.of(**options)
+        self.physics, self.task = build(model, mode, options)
+        control_dt = options.control_dt
         self.n_sub_steps = control.compute_n_steps(control_dt, self.physics.timestep())
         low, high = self.task.observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
@@ -138,10 +122,11 @@ class ArmReachEnv(gym.Env):
         self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        check_seed(seed)
+        options = self.task.reset_options(options)
         super().reset(seed=seed)
         # The task draws every random number of the episode from the env's generator.
         self.task.random = self.np_random
-        options = options or {}
         with self.physics.reset_context():
             self.task.initialize_episode(self.physics)
             if "joint_angles" in options:

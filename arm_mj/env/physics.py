@@ -16,6 +16,27 @@ from dm_control.mujoco import wrapper
 from arm_mj.env.models import FINGER_SITE, SENSOR_PREFIX, TARGET_BODY, ArmModel
 
 
+def integrate_rates(previous, rates, dt: float, low, high, free) -> tuple[np.ndarray, np.ndarray]:
+    """The kinematic step, one arm's (n,) or N arms' (N, n): angle += rate * dt clipped to the
+    joint ranges [low, high], the `free` (unlimited) joints wrapped into [-π, π) as the
+    tutorial's `r %= 2 pi`; the new angles and the velocities they moved at."""
+    angles = previous + rates * dt
+    np.maximum(angles, low, out=angles)
+    np.minimum(angles, high, out=angles)
+    velocities = (angles - previous) / dt
+    if len(free):
+        angles[..., free] = np.mod(angles[..., free] + np.pi, 2 * np.pi) - np.pi
+    return angles, velocities
+
+
+def advance_setpoints(ctrl, action, dt: float, low, high) -> None:
+    """The position servos' set-points `ctrl`, (n,) or (N, n), moved in place by action * dt
+    (the action read as joint rates) and clipped to the joint ranges [low, high]."""
+    setpoint = ctrl + action * dt
+    np.maximum(setpoint, low, out=setpoint)
+    np.minimum(setpoint, high, out=ctrl)
+
+
 class DivergenceWarning(RuntimeWarning):
     """The simulation became unstable; MuJoCo reset the state and the episode ends."""
 
@@ -77,7 +98,7 @@ class ArmPhysics(dm_mujoco.Physics):
         self._low = arm.joint_ranges[:, 0].copy()
         self._high = arm.joint_ranges[:, 1].copy()
         self._unlimited = np.isinf(self._high)
-        self._any_unlimited = bool(self._unlimited.any())
+        self._free = np.flatnonzero(self._unlimited)
         self._n = arm.n_joints
         self._command = np.zeros(self._n)
         self.diverged = False
@@ -139,9 +160,7 @@ class ArmPhysics(dm_mujoco.Physics):
         if self.mode == "kinematic":
             self._command[:] = action
         elif self.mode == "position":
-            setpoint = self._ctrl + action * self.control_dt
-            np.maximum(setpoint, self._low, out=setpoint)
-            np.minimum(setpoint, self._high, out=self._ctrl)
+            advance_setpoints(self._ctrl, action, self.control_dt, self._low, self._high)
         else:
             self._ctrl[:] = action
 
@@ -185,14 +204,8 @@ class ArmPhysics(dm_mujoco.Physics):
     def _step_kinematic(self, nstep: int) -> None:
         m, d = self._m, self._d
         dt = self.control_dt * nstep
-        previous = self._qpos[self._qpos_adr]
-        qpos = previous + self._command * dt
-        np.maximum(qpos, self._low, out=qpos)
-        np.minimum(qpos, self._high, out=qpos)
-        self._qvel[self._dof_adr] = (qpos - previous) / dt
-        if self._any_unlimited:
-            # An unlimited joint wraps, as the tutorial's angles do (r %= 2 pi), so it never grows without bound.
-            qpos[self._unlimited] = np.mod(qpos[self._unlimited] + np.pi, 2 * np.pi) - np.pi
+        qpos, self._qvel[self._dof_adr] = integrate_rates(self._qpos[self._qpos_adr], self._command, dt,
+                                                          self._low, self._high, self._free)
         self._qpos[self._qpos_adr] = qpos
         d.time += dt
         mujoco.mj_kinematics(m, d)

@@ -1,29 +1,29 @@
 """The reach task, in dm_control's three verbs: initialise an episode, observe,
-reward. The only copy of the tutorial's observation, reward and hold rule; the
-dm_env and Gymnasium environments both call it."""
+reward; and the environment's arguments, `ReachOptions`. The maths is
+`arm_mj.env.reach_math`'s, which the vector env calls too."""
 
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 import numbers
 
 import numpy as np
 from dm_control.suite import base
-from dm_control.utils import rewards
 from dm_env import specs
 
+from arm_mj.env import reach_math
 from arm_mj.env.kinematic import forward_kinematics
 from arm_mj.env.models import ArmModel
 from arm_mj.env.physics import ArmPhysics
+from arm_mj.env.reach_math import GOAL_MODES, MAX_JOINT_SPEED, REWARD_TYPES, TUTORIAL_GOAL
 
-GOAL_MODES = ("random", "fixed", "square", "moving")
-REWARD_TYPES = ("tutorial", "tolerance")
-MAX_JOINT_SPEED = 20.0
-"""rad/s: observed joint velocities saturate here, as a real encoder's rate estimate does,
-so the observation has finite bounds (the arms move at a few rad/s)"""
-TUTORIAL_GOAL = (-0.1, -0.1)
-"""the tutorial's goal, (100, 100) px with the base at (200, 200) px, in metres"""
+__all__ = ["CONTROL_DT", "GOAL_MODES", "MAX_JOINT_SPEED", "REWARD_TYPES", "TUTORIAL_GOAL", "ReachOptions",
+           "ReachTask", "check_curled_starts", "reachable_annulus"]
+
+CONTROL_DT = 0.1
+"""the tutorial's dt: one action every 0.1 s in every mode, so the modes compare like for like"""
 
 
 def reachable_annulus(arm: ArmModel, samples: int = 20000) -> tuple[float, float]:
@@ -33,7 +33,7 @@ def reachable_annulus(arm: ArmModel, samples: int = 20000) -> tuple[float, float
     short of folding cannot touch its own shoulder). Measured on a fixed sample
     of poses, so the same arm always gives the same annulus.
     """
-    ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
+    ranges = reach_math.start_ranges(arm.joint_ranges)
     angles = np.random.RandomState(0).uniform(ranges[:, 0], ranges[:, 1], size=(samples, arm.n_joints))
     radii = np.linalg.norm(forward_kinematics(angles, arm.link_lengths)[:, -1], axis=-1)
     return float(radii.min()), arm.reach
@@ -44,6 +44,103 @@ def check_curled_starts(share) -> None:
     if isinstance(share, bool) or not isinstance(share, numbers.Real) or not 0.0 <= share <= 1.0:
         raise ValueError(f"curled_starts must be a share of episodes in [0, 1], got {share!r}: "
                          f"pass e.g. 0.25, or 0 for uniform starts")
+
+
+def check_seed(seed, name: str = "seed") -> None:
+    """A ValueError naming `name` unless `seed` is None or a whole number >= 0."""
+    if seed is not None and (isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) or seed < 0):
+        raise ValueError(f"{name} must be a whole number >= 0 or None, got {seed!r}: pass e.g. {name}=0")
+
+
+def _check_bool(name: str, value) -> None:
+    if value is not None and not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True, False or None, got {value!r}: pass a bool, not a string")
+
+
+@dataclasses.dataclass(frozen=True)
+class ReachOptions:
+    """The environment's arguments, which every interface (the Gymnasium env, the vector env and
+    dm_environment) takes as keywords and checks here."""
+
+    goal_mode: str = "random"
+    """random (area-uniform over the reachable annulus), fixed (at `goal`), square (uniform over
+    the square of side 2R) or moving (circling the base at `goal_speed`)"""
+    goal: tuple[float, float] | None = None
+    """the fixed goal (x, y) from the base, m, for goal_mode 'fixed' only (None: the tutorial's, (-0.1, -0.1))"""
+    goal_speed: float = 0.05
+    """the moving goal's speed, m/s"""
+    hold_steps: int = 50
+    """the hold rule: the episode terminates after hold_steps + 1 consecutive on-goal steps"""
+    reward: str = "tutorial"
+    """tutorial (-distance / 2R, plus 1 on the goal) or tolerance (dm_control's)"""
+    velocities: bool | None = None
+    """append the joint velocities to the observation (None: in the dynamic modes)"""
+    goal_size: float = 0.04
+    """side of the goal square, m"""
+    curled_starts: float = 0.0
+    """share of episodes that start curled, every limited joint bent one way (a training option)"""
+    control_dt: float = CONTROL_DT
+    """seconds per action"""
+    physics_dt: float | None = None
+    """MuJoCo's timestep in the dynamic modes, s (None: the model's)"""
+
+    @classmethod
+    def of(cls, **kwargs) -> "ReachOptions":
+        """The options from keyword arguments; a TypeError names any unknown one."""
+        names = [field.name for field in dataclasses.fields(cls)]
+        unknown = [key for key in kwargs if key not in names]
+        if unknown:
+            raise TypeError(f"unknown env argument(s) {', '.join(map(repr, unknown))}: the env takes "
+                            f"{', '.join(names)}")
+        return cls(**kwargs)
+
+    def __post_init__(self):
+        set_ = object.__setattr__  # frozen: the checked values are stored normalised
+        if not isinstance(self.goal_mode, str) or self.goal_mode not in GOAL_MODES:
+            raise ValueError(f"unknown goal_mode '{self.goal_mode}': choose one of {', '.join(GOAL_MODES)}")
+        if not isinstance(self.reward, str) or self.reward not in REWARD_TYPES:
+            raise ValueError(f"unknown reward '{self.reward}': choose one of {', '.join(REWARD_TYPES)}")
+        hold_steps = self.hold_steps
+        if not isinstance(hold_steps, numbers.Integral) or isinstance(hold_steps, (bool, np.bool_)):
+            raise ValueError(f"hold_steps must be a whole number of steps, got {hold_steps!r}: pass an int >= 0")
+        if hold_steps < 0:
+            raise ValueError(f"hold_steps must be >= 0, got {hold_steps}")
+        set_(self, "hold_steps", int(hold_steps))
+        if self.goal is not None:
+            try:
+                goal = np.asarray(self.goal, dtype=float)
+            except (TypeError, ValueError):
+                goal = None
+            if goal is None or goal.shape != (2,):
+                raise ValueError(f"goal must be two numbers (x, y) in metres, got {self.goal!r}: pass e.g. "
+                                 f"goal=(-0.1, -0.1)")
+            if not np.isfinite(goal).all():
+                raise ValueError(f"goal {tuple(goal.tolist())} contains NaN or infinity: pass two finite numbers "
+                                 f"(x, y) in metres")
+            if self.goal_mode != "fixed":
+                raise ValueError(f"goal= places a fixed goal, but goal_mode is '{self.goal_mode}': pass "
+                                 f"goal_mode='fixed' with it, or leave goal out")
+            set_(self, "goal", tuple(goal.tolist()))
+        try:
+            goal_speed = float(self.goal_speed)
+        except (TypeError, ValueError):
+            raise ValueError(f"goal_speed must be a number (m/s), got {self.goal_speed!r}") from None
+        moving = self.goal_mode == "moving"
+        if not math.isfinite(goal_speed) or goal_speed < 0 or (moving and goal_speed == 0):
+            need = "> 0 for goal_mode 'moving'" if moving else ">= 0"
+            raise ValueError(f"goal_speed must be a finite number {need} (m/s), got {goal_speed}")
+        set_(self, "goal_speed", goal_speed)
+        _check_bool("velocities", self.velocities)
+        size = self.goal_size
+        if isinstance(size, bool) or not isinstance(size, numbers.Real) or not 0 < size < math.inf:
+            raise ValueError(f"goal_size must be a positive finite number of metres, got {size!r}")
+        check_curled_starts(self.curled_starts)
+        set_(self, "curled_starts", float(self.curled_starts))
+
+    @property
+    def fixed_goal(self) -> np.ndarray:
+        """The fixed goal (x, y), m: `goal`, or the tutorial's."""
+        return np.array(TUTORIAL_GOAL if self.goal is None else self.goal, dtype=float)
 
 
 class ReachTask(base.Task):
@@ -67,59 +164,26 @@ class ReachTask(base.Task):
     `goal_speed` m/s and `info()['tracking_error']` reports the distance.
     """
 
-    def __init__(
-        self,
-        arm: ArmModel,
-        goal_mode: str = "random",
-        goal=TUTORIAL_GOAL,
-        goal_speed: float = 0.05,
-        hold_steps: int = 50,
-        reward: str = "tutorial",
-        velocities: bool | None = None,
-        goal_size: float = 0.04,
-        curled_starts: float = 0.0,
-        random=None,
-    ):
-        if goal_mode not in GOAL_MODES:
-            raise ValueError(f"unknown goal_mode '{goal_mode}': choose one of {', '.join(GOAL_MODES)}")
-        if reward not in REWARD_TYPES:
-            raise ValueError(f"unknown reward '{reward}': choose one of {', '.join(REWARD_TYPES)}")
-        if not isinstance(hold_steps, numbers.Integral) or isinstance(hold_steps, bool):
-            raise ValueError(f"hold_steps must be a whole number of steps, got {hold_steps!r}: pass an int >= 0")
-        if hold_steps < 0:
-            raise ValueError(f"hold_steps must be >= 0, got {hold_steps}")
-        try:
-            fixed_goal = np.asarray(goal, dtype=float)
-        except (TypeError, ValueError):
-            fixed_goal = None
-        if fixed_goal is None or fixed_goal.shape != (2,):
-            raise ValueError(f"goal must be two numbers (x, y) in metres, got {goal!r}: pass e.g. goal=(-0.1, -0.1)")
-        if not np.isfinite(fixed_goal).all():
-            raise ValueError(f"goal {tuple(fixed_goal.tolist())} contains NaN or infinity: pass two finite numbers "
-                             f"(x, y) in metres")
-        try:
-            goal_speed = float(goal_speed)
-        except (TypeError, ValueError):
-            raise ValueError(f"goal_speed must be a number (m/s), got {goal_speed!r}") from None
-        if not math.isfinite(goal_speed) or goal_speed < 0 or (goal_mode == "moving" and goal_speed == 0):
-            need = "> 0 for goal_mode 'moving'" if goal_mode == "moving" else ">= 0"
-            raise ValueError(f"goal_speed must be a finite number {need} (m/s), got {goal_speed}")
-        check_curled_starts(curled_starts)
+    def __init__(self, arm: ArmModel, options: ReachOptions | None = None, random=None):
+        options = ReachOptions() if options is None else options
+        if not isinstance(random, (np.random.RandomState, np.random.Generator)):
+            check_seed(random)
         super().__init__(random=random)
         self._generator = np.random.RandomState(random) if not isinstance(
             random, (np.random.RandomState, np.random.Generator)) else random
         self.arm = arm
-        self.goal_mode = goal_mode
-        self.fixed_goal = fixed_goal
-        self.goal_speed = goal_speed
-        self.hold_steps = int(hold_steps)
-        self.reward_type = reward
-        self.velocities = arm.mode != "kinematic" if velocities is None else bool(velocities)
-        self.half_size = goal_size / 2
+        self.options = options
+        self.goal_mode = options.goal_mode
+        self.fixed_goal = options.fixed_goal
+        self.goal_speed = options.goal_speed
+        self.hold_steps = options.hold_steps
+        self.reward_type = options.reward
+        self.velocities = arm.mode != "kinematic" if options.velocities is None else bool(options.velocities)
+        self.half_size = options.goal_size / 2
         self.n = arm.n_joints
         self.reach = arm.reach
         self.r_min, self.r_max = reachable_annulus(arm)
-        if goal_mode == "fixed":
+        if self.goal_mode == "fixed":
             x, y = self.fixed_goal.tolist()
             radius = math.hypot(x, y)
             if radius < self.r_min or radius > self.r_max:
@@ -129,13 +193,16 @@ class ReachTask(base.Task):
                     f"fixed goal {(x, y)} is {radius:.3f} m from the base, outside the reachable annulus "
                     f"{self.r_min:.3f} m <= r <= {self.r_max:.3f} m of this arm{beyond}: place it inside"
                 )
-        self._ranges = np.where(np.isinf(arm.joint_ranges), np.sign(arm.joint_ranges) * np.pi, arm.joint_ranges)
-        self._limited = np.flatnonzero(np.isfinite(arm.joint_ranges[:, 1]))
-        self.curled_starts = float(curled_starts)
+        self.ranges = reach_math.start_ranges(arm.joint_ranges)
+        """(n, 2): each joint's range of start angles, ±π for a free joint"""
+        self.limited = np.flatnonzero(np.isfinite(arm.joint_ranges[:, 1]))
+        """the joints with stops, which curled starts bend"""
+        self.curled_starts = options.curled_starts
         self.obs_size = 4 * self.n + 1 + (self.n if self.velocities else 0)
         self._layout, self._base_offset = self.observation_layout(np.zeros(2))
         self._action = np.empty(self.n)
-        self._circle = (0.0, 0.0, 0.0, 1.0)  # moving goal: radius, phase, angular speed, direction
+        self._circle = np.array([0.0, 0.0, 0.0, 1.0])  # moving goal: radius, phase, angular speed, direction
+        self._finger, self._goal = reach_math.sensed_columns(self.n)
         self.restart_count()
 
     # --- episode --------------------------------------------------------------------------
@@ -158,17 +225,8 @@ class ReachTask(base.Task):
         self.restart_count()
 
     def sample_joint_angles(self) -> np.ndarray:
-        """A start pose drawn as this task draws one: uniform over each joint's range, or, in a
-        `curled_starts` share of episodes, with every limited joint turned to one side (its
-        drawn magnitude kept, clipped to the range), a side drawn per episode."""
-        angles = self.random.uniform(self._ranges[:, 0], self._ranges[:, 1])
-        # No draw beyond the pose unless curled starts are asked for: the uniform starts' stream stays as it was.
-        if self.curled_starts > 0 and self.random.uniform() < self.curled_starts:
-            side = 1.0 if self.random.uniform() < 0.5 else -1.0
-            limited = self._limited
-            angles[limited] = np.clip(side * np.abs(angles[limited]), self._ranges[limited, 0],
-                                      self._ranges[limited, 1])
-        return angles
+        """A start pose drawn as this task draws one (`reach_math.draw_start`)."""
+        return reach_math.draw_start(self.random, self.ranges, self.limited, self.curled_starts)
 
     def restart_count(self) -> None:
         """Start the hold counter and the step count of a new episode."""
@@ -176,30 +234,59 @@ class ReachTask(base.Task):
         self.steps = 0
 
     def sample_goal(self) -> np.ndarray:
-        """A goal drawn as this task's goal mode draws one (moving: the start of its path)."""
-        if self.goal_mode == "fixed":
-            return self.fixed_goal.copy()
-        if self.goal_mode == "square":
-            return self.random.uniform(-self.reach, self.reach, size=2)
-        # Area-uniform over the reachable annulus: r^2 uniform between r_min^2 and R^2.
-        radius = np.sqrt(self.random.uniform(self.r_min**2, self.r_max**2))
-        angle = self.random.uniform(-np.pi, np.pi)
-        return radius * np.array([np.cos(angle), np.sin(angle)])
+        """A goal drawn as this task's goal mode draws one (moving: a point of the annulus)."""
+        return reach_math.draw_goal(self.random, self.goal_mode, self.fixed_goal, self.reach, self.r_min, self.r_max)
+
+    def sample_circle(self) -> np.ndarray:
+        """A moving goal's path drawn as this task draws one: (radius, phase, angular speed, direction)."""
+        return reach_math.draw_circle(self.random, self.r_min, self.reach, self.half_size, self.goal_speed)
+
+    RESET_OPTIONS = ("joint_angles", "goal")
+    """the keys of `reset(options=...)`: a start pose (rad, one angle per joint) and a goal (x, y, m)"""
+
+    def reset_options(self, options, extra: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+        """`options` of a reset checked: a dict with keys among RESET_OPTIONS (and `extra`), 'joint_angles'
+        one finite angle per joint inside its range, 'goal' two finite numbers. The checked arrays by key
+        (`extra` keys as given); a ValueError names what is wrong and the fix."""
+        if options is None:
+            return {}
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict, got {type(options).__name__}: pass e.g. "
+                             f"options={{'goal': (0.1, 0.0)}}")
+        allowed = self.RESET_OPTIONS + tuple(extra)
+        unknown = [key for key in options if key not in allowed]
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {', '.join(map(repr, unknown))}: the keys are "
+                             f"{', '.join(map(repr, allowed))}")
+        checked = {key: options[key] for key in extra if key in options}
+        for key, size, what in (("joint_angles", self.n, "one angle per joint (rad)"), ("goal", 2, "(x, y) in metres")):
+            if key not in options:
+                continue
+            try:
+                value = np.array(options[key], dtype=float)
+            except (TypeError, ValueError):
+                value = None
+            if value is None or value.shape != (size,):
+                shape = "a value of another kind" if value is None else f"shape {value.shape}"
+                raise ValueError(f"options['{key}'] has {shape}, expected ({size},): pass {what}")
+            if not np.isfinite(value).all():
+                raise ValueError(f"options['{key}'] = {value.tolist()} contains NaN or infinity: pass finite numbers")
+            checked[key] = value
+        if "joint_angles" in checked:
+            angles, low, high = checked["joint_angles"], self.arm.joint_ranges[:, 0], self.arm.joint_ranges[:, 1]
+            outside = np.flatnonzero((angles < low) | (angles > high))
+            if len(outside):
+                j = int(outside[0])
+                raise ValueError(f"options['joint_angles'][{j}] = {angles[j]:.4g} rad is outside joint "
+                                 f"{self.arm.joint_names[j]}'s range [{low[j]:.4g}, {high[j]:.4g}] rad: pass an "
+                                 f"angle inside it")
+        return checked
 
     def _sample_goal(self, physics: ArmPhysics) -> np.ndarray:
         if self.goal_mode != "moving":
             return self.sample_goal()
-        # A circle about the base, kept off the reach limits so the whole path is reachable.
-        radius = self.random.uniform(max(self.r_min, 0.3 * self.reach) + self.half_size, 0.9 * self.reach)
-        phase = self.random.uniform(-np.pi, np.pi)
-        direction = 1.0 if self.random.uniform() < 0.5 else -1.0
-        self._circle = (radius, phase, self.goal_speed / radius, direction)
-        return self._moving_goal(physics.data.time)
-
-    def _moving_goal(self, t: float) -> np.ndarray:
-        radius, phase, omega, direction = self._circle
-        angle = phase + direction * omega * t
-        return radius * np.array([np.cos(angle), np.sin(angle)])
+        self._circle = self.sample_circle()
+        return reach_math.circle_point(self._circle, physics.data.time)
 
     # --- step -----------------------------------------------------------------------------
 
@@ -221,60 +308,42 @@ class ReachTask(base.Task):
 
     def after_step(self, physics: ArmPhysics) -> None:
         if self.goal_mode == "moving":
-            physics.set_target(self._moving_goal(physics.data.time))
-        self.hold = self.hold + 1 if self.on_goal(physics) else 0
+            physics.set_target(reach_math.circle_point(self._circle, physics.data.time))
+        self.hold = reach_math.next_hold(self.hold, self.on_goal(physics))
         self.steps += 1
 
     # --- measurements, from the physics given -----------------------------------------------
 
     def finger_to_goal(self, physics: ArmPhysics) -> tuple[float, float]:
         """(dx, dy): goal minus finger (m), from the sensors of the last step."""
-        sensed = physics.sensed_positions
-        finger, goal = 3 * (self.n - 1), 3 * self.n
+        sensed, finger, goal = physics.sensed_positions, self._finger, self._goal
         return sensed.item(goal) - sensed.item(finger), sensed.item(goal + 1) - sensed.item(finger + 1)
 
     def on_goal(self, physics: ArmPhysics) -> bool:
         """The finger is strictly inside the goal square."""
-        dx, dy = self.finger_to_goal(physics)
-        return abs(dx) < self.half_size and abs(dy) < self.half_size
+        return reach_math.inside_goal(*self.finger_to_goal(physics), self.half_size)
 
     def distance(self, physics: ArmPhysics) -> float:
         """Finger-to-goal distance (m)."""
-        return math.hypot(*self.finger_to_goal(physics))
+        return reach_math.distance(*self.finger_to_goal(physics))
 
     def _distance_and_on_goal(self, physics: ArmPhysics) -> tuple[float, bool]:
         # Both from one read of the sensors: reward and info need the pair on every step.
         dx, dy = self.finger_to_goal(physics)
-        return math.hypot(dx, dy), abs(dx) < self.half_size and abs(dy) < self.half_size
+        return reach_math.distance(dx, dy), reach_math.inside_goal(dx, dy, self.half_size)
 
     def observation_layout(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values."""
-        n, R = self.n, self.reach
-        layout = np.zeros((4 * n, 3 * (n + 1)))
-        for k in range(n):
-            for c in range(2):
-                layout[2 * k + c, 3 * k + c] = 1.0 / R
-                layout[2 * n + 2 * k + c, 3 * n + c] = 0.5 / R
-                layout[2 * n + 2 * k + c, 3 * k + c] = -0.5 / R
-        offset = None if not np.any(base) else -np.tile(base, n) / R
-        return layout, offset
+        """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values,
+        and the base offset (`reach_math.observation_layout`)."""
+        return reach_math.observation_layout(self.n, self.reach, base)
 
     # --- observation, reward, termination ---------------------------------------------------
 
     def flat_observation(self, physics: ArmPhysics) -> np.ndarray:
         """The observation as one vector, in the tutorial's layout (velocities last)."""
-        n = self.n
-        obs = np.empty(self.obs_size)
-        # Points / R and (goal - point) / 2R in one product with the sensed positions.
-        np.matmul(self._layout, physics.sensed_positions, out=obs[: 4 * n])
-        if self._base_offset is not None:
-            obs[: 2 * n] += self._base_offset
-        obs[4 * n] = 1.0 if self.on_goal(physics) else 0.0
-        if self.velocities:
-            speed = obs[4 * n + 1 :]
-            np.maximum(physics.sensed_velocities, -MAX_JOINT_SPEED, out=speed)
-            np.minimum(speed, MAX_JOINT_SPEED, out=speed)
-        return obs
+        return reach_math.observation(self._layout, self._base_offset, physics.sensed_positions,
+                                      self.on_goal(physics), physics.sensed_velocities if self.velocities else None,
+                                      np.empty(self.obs_size))
 
     def get_observation(self, physics: ArmPhysics) -> collections.OrderedDict:
         obs = self.flat_observation(physics)
@@ -314,13 +383,10 @@ class ReachTask(base.Task):
         return self._reward_terms(*self._distance_and_on_goal(physics))
 
     def _reward_terms(self, distance: float, on_goal: bool) -> dict[str, float]:
-        if self.reward_type == "tolerance":
-            value = rewards.tolerance(distance, bounds=(0.0, self.half_size), margin=self.reach)
-            return {"reward_tolerance": float(value)}
-        return {"reward_distance": -distance / (2 * self.reach), "reward_on_goal": 1.0 if on_goal else 0.0}
+        return reach_math.reward_terms(distance, on_goal, self.reward_type, self.half_size, self.reach)
 
     def get_reward(self, physics: ArmPhysics) -> float:
-        return float(sum(self.reward_terms(physics).values()))
+        return float(reach_math.total_reward(self.reward_terms(physics)))
 
     def relabel(self, obs: np.ndarray, next_obs: np.ndarray, achieved: np.ndarray):
         """(obs, next_obs, rewards) of transitions, (B, obs_size) flat observations each, as if their
@@ -330,8 +396,8 @@ class ReachTask(base.Task):
         if self.reward_type == "tolerance":
             raise ValueError("hindsight goals need the tutorial's distance reward, not the tolerance reward")
         n = self.n
-        # The observation's points are / R from the base, its vectors / 2R: a goal at the finger's
-        # point g (/ R) gives the vectors (g - point) / 2 and the distance reward -|g - finger| / 2.
+        # In the observation's units (points / R, vectors / 2R) the reach is 1 and the half side
+        # half_size / R: a goal at the finger's point g gives the vectors (g - point) / 2.
         goal = achieved[:, 2 * n - 2 : 2 * n]
         inside = self.half_size / self.reach
         out = []
@@ -339,16 +405,18 @@ class ReachTask(base.Task):
             o = np.array(o, copy=True)
             points = o[:, : 2 * n].reshape(-1, n, 2)
             o[:, 2 * n : 4 * n] = ((goal[:, None, :] - points) / 2).reshape(-1, 2 * n)
-            o[:, 4 * n] = (np.abs(goal - o[:, 2 * n - 2 : 2 * n]) < inside).all(axis=1)
+            gap = goal - o[:, 2 * n - 2 : 2 * n]
+            o[:, 4 * n] = reach_math.inside_goal(gap[:, 0], gap[:, 1], inside)
             out.append(o)
         gap = goal - next_obs[:, 2 * n - 2 : 2 * n]
-        rewards = -np.hypot(gap[:, 0], gap[:, 1]) / 2 + out[1][:, 4 * n]
-        return out[0], out[1], rewards.astype(np.float32)
+        distance = reach_math.distance(gap[:, 0], gap[:, 1], exact=False)
+        terms = reach_math.reward_terms(distance, out[1][:, 4 * n], "tutorial", inside, 1.0)
+        return out[0], out[1], reach_math.total_reward(terms).astype(np.float32)
 
     @property
     def succeeded(self) -> bool:
         """The hold rule is met: more than `hold_steps` consecutive on-goal steps."""
-        return self.goal_mode != "moving" and self.hold > self.hold_steps
+        return reach_math.held(self.hold, self.hold_steps, self.goal_mode == "moving")
 
     def get_termination(self, physics: ArmPhysics):
         if physics.diverged:
@@ -359,14 +427,5 @@ class ReachTask(base.Task):
 
     def info(self, physics: ArmPhysics) -> dict:
         distance, on_goal = self._distance_and_on_goal(physics)
-        info = {
-            "distance": distance,
-            "on_goal": on_goal,
-            "hold": self.hold,
-            "is_success": self.succeeded,
-            "diverged": physics.diverged,
-            **self._reward_terms(distance, on_goal),
-        }
-        if self.goal_mode == "moving":
-            info["tracking_error"] = distance
-        return info
+        return reach_math.step_info(distance, on_goal, self.hold, self.succeeded, physics.diverged,
+                                    self._reward_terms(distance, on_goal), self.goal_mode == "moving")

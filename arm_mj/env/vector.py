@@ -15,7 +15,6 @@ mode is numpy over all arms at once.
 from __future__ import annotations
 
 import copy
-import math
 import numbers
 import os
 import warnings
@@ -24,18 +23,19 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from dm_control.rl import control
-from dm_control.utils import rewards
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from mujoco import batch as mj_batch
 
-from arm_mj.env.dm_environment import CONTROL_DT, build
+from agents.rng import get_rng_state
+from arm_mj.env import reach_math
+from arm_mj.env.dm_environment import build
 from arm_mj.env.models import FINGER_SITE, SENSOR_PREFIX, TARGET_BODY
-from arm_mj.env.physics import DivergenceWarning
+from arm_mj.env.physics import DivergenceWarning, advance_setpoints, integrate_rates
 from arm_mj.env.registration import default_time_limit
-from arm_mj.env.task import MAX_JOINT_SPEED, TUTORIAL_GOAL
+from arm_mj.env.task import CONTROL_DT, ReachOptions, check_seed
 
 _STAGE_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
@@ -116,33 +116,28 @@ class ArmReachVectorEnv(VectorEnv):
         mode: str = "torque",
         *,
         max_episode_steps: int | None = None,
-        goal_mode: str = "random",
-        goal=TUTORIAL_GOAL,
-        goal_speed: float = 0.05,
-        hold_steps: int = 50,
-        reward: str = "tutorial",
-        velocities: bool | None = None,
-        curled_starts: float = 0.0,
-        control_dt: float = CONTROL_DT,
-        physics_dt: float | None = None,
         nthread: int | None = None,
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
         camera: str = "top",
+        **options,
     ):
         if render_mode is not None:
             raise ValueError(
                 f"render_mode '{render_mode}' is not supported by the vector env: it does not render; "
                 f"make a single env with gym.make(..., render_mode='rgb_array') for frames"
             )
-        if not isinstance(num_envs, numbers.Integral) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        physics, task = build(
-            model, mode, control_dt=control_dt, physics_dt=physics_dt, goal_mode=goal_mode, goal=goal,
-            goal_speed=goal_speed, hold_steps=hold_steps, reward=reward, velocities=velocities,
-            curled_starts=curled_starts,
-        )
+        for name, value in (("num_envs", num_envs), ("max_episode_steps", max_episode_steps), ("nthread", nthread)):
+            if value is not None and (isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral)
+                                      or value < 1):
+                raise ValueError(f"{name} must be a whole number >= 1, got {value!r}"
+                                 + ("" if name == "num_envs" else ", or None for the default"))
+        if num_envs is None:
+            raise ValueError("num_envs must be a whole number >= 1, got None")
+        options = ReachOptions.of(**options)
+        control_dt = options.control_dt
+        physics, task = build(model, mode, options)
         self.num_envs = N = int(num_envs)
         self.task = task
         """the single arm's task: its constants, and the goal draws of `sample_goal`"""
@@ -150,10 +145,7 @@ class ArmReachVectorEnv(VectorEnv):
         self.control_dt = control_dt
         self.n_sub_steps = control.compute_n_steps(control_dt, physics.timestep())
         n = self.n = task.n
-        limit = default_time_limit(n) if max_episode_steps is None else max_episode_steps
-        if not isinstance(limit, numbers.Integral) or limit < 1:
-            raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
-        self.max_episode_steps = int(limit)
+        self.max_episode_steps = default_time_limit(n) if max_episode_steps is None else int(max_episode_steps)
 
         low, high = task.observation_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float64)
@@ -173,6 +165,7 @@ class ArmReachVectorEnv(VectorEnv):
         self._velocity_cols = slice(start + 3 * (n + 1), start + 3 * (n + 1) + n)
         self._low, self._high = arm.joint_ranges[:, 0].copy(), arm.joint_ranges[:, 1].copy()
         self._free = np.flatnonzero(np.isinf(self._high))  # unlimited joints, which wrap
+        self._finger_x, self._goal_x = reach_math.sensed_columns(n)
         self._arm = arm
         self._fingerprint: str | None = None  # the compiled model's, on the first checkpoint
         self._target_body = int(m.body(TARGET_BODY).id)
@@ -249,18 +242,20 @@ class ArmReachVectorEnv(VectorEnv):
         N = self.num_envs
         if seed is None:
             seeds = [None] * N
-        elif isinstance(seed, numbers.Integral):
-            seeds = [int(seed) + i for i in range(N)]
-        else:
-            seeds = [None if s is None else int(s) for s in seed]
+        elif isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = list(seed)
             if len(seeds) != N:
                 raise ValueError(f"seed is a list of {len(seeds)} seeds: give one per arm, num_envs={N}")
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
+            for i, s in enumerate(seeds):
+                check_seed(s, f"seed[{i}]")
+        else:
+            check_seed(seed)
+            seeds = [int(seed) + i for i in range(N)]
+        options = dict(self.task.reset_options(options, extra=("reset_mask",)))
+        mask = None if options.get("reset_mask") is None else np.asarray(options.pop("reset_mask"))
         if mask is None:
             ids = np.arange(N)
         else:
-            mask = np.asarray(mask)
             if mask.shape != (N,) or mask.dtype != np.bool_ or not mask.any():
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({N},) with a True value")
             ids = np.flatnonzero(mask)
@@ -283,13 +278,13 @@ class ArmReachVectorEnv(VectorEnv):
         sensed, velocity = self._sense()
         if self._moving:
             # After sensing, as ReachTask.after_step: the sensors show the goal one step late.
-            self._set_targets(self._moving_goals(self._current_time()))
+            self._set_targets(reach_math.circle_point(self._circle, self._current_time()))
         obs, on_goal, distance = self._observe(sensed, velocity)
-        self._hold = np.where(on_goal, self._hold + 1, 0)
+        self._hold = reach_math.next_hold(self._hold, on_goal)
         self._steps += 1
-        success = self._hold > self.task.hold_steps if not self._moving else ~self._every_arm
+        success = reach_math.held(self._hold, self.task.hold_steps, self._moving)
         terms = self._reward_terms(distance, on_goal)
-        reward = sum(terms.values())  # as ReachTask.get_reward: 0 + each term, in order
+        reward = reach_math.total_reward(terms)
         diverged = self._diverged.copy()
         terminated = success & ~diverged
         truncated = diverged | (self._steps >= self.max_episode_steps)
@@ -353,8 +348,7 @@ class ArmReachVectorEnv(VectorEnv):
             "diverged": self._diverged.tolist(),
             "obs": self._obs.tolist(),
             "needs_reset": bool(self._needs_reset),
-            "rng_states": [None if rng is None else _plain(copy.deepcopy(rng.bit_generator.state))
-                           for rng in self._rngs],
+            "rng_states": [None if rng is None else get_rng_state(rng) for rng in self._rngs],
             "seeds": [None if seed is None else int(seed) for seed in self._seeds],
         }
 
@@ -426,13 +420,6 @@ class ArmReachVectorEnv(VectorEnv):
     def _start_episodes(self, ids: np.ndarray, options: dict) -> tuple[np.ndarray, dict]:
         """Draw and place new episodes for arms `ids`; their first observations and infos."""
         task = self.task
-        placed = {}
-        for key in ("joint_angles", "goal"):
-            if key in options:
-                placed[key] = np.asarray(options[key], dtype=float)
-                # MuJoCo's batch checks the state it is given, and would quietly replace a NaN pose by qpos0.
-                if not np.isfinite(placed[key]).all():
-                    raise ValueError(f"options['{key}'] = {options[key]} is not finite")
         angles = np.empty((len(ids), self.n))
         goals = np.empty((len(ids), 2))
         for row, i in enumerate(ids):
@@ -441,18 +428,16 @@ class ArmReachVectorEnv(VectorEnv):
             task.random = rng
             angles[row] = task.sample_joint_angles()
             if self._moving:
-                radius = rng.uniform(max(task.r_min, 0.3 * task.reach) + task.half_size, 0.9 * task.reach)
-                phase = rng.uniform(-np.pi, np.pi)
-                direction = 1.0 if rng.uniform() < 0.5 else -1.0
-                self._circle[i] = (radius, phase, task.goal_speed / radius, direction)
+                self._circle[i] = task.sample_circle()
             else:
                 goals[row] = task.sample_goal()
         if self._moving:
-            goals = self._moving_goals(np.zeros(len(ids)), ids)
-        if "joint_angles" in placed:
-            angles[:] = placed["joint_angles"]
-        if "goal" in placed:
-            goals[:] = placed["goal"]
+            goals = reach_math.circle_point(self._circle[ids], np.zeros(len(ids)))
+        # Checked by task.reset_options: MuJoCo's batch would quietly replace a NaN pose by qpos0.
+        if "joint_angles" in options:
+            angles[:] = options["joint_angles"]
+        if "goal" in options:
+            goals[:] = options["goal"]
         if self.mode == "kinematic":
             self._angles[ids] = angles
             self._rates[ids] = 0.0
@@ -475,11 +460,6 @@ class ArmReachVectorEnv(VectorEnv):
         info = self._info(distance, on_goal, np.zeros(len(ids), dtype=np.int64), zeros, zeros.copy(),
                           self._reward_terms(distance, on_goal))
         return obs, info
-
-    def _moving_goals(self, t: np.ndarray, ids=slice(None)) -> np.ndarray:
-        radius, phase, omega, direction = self._circle[ids].T
-        angle = phase + direction * omega * t
-        return radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
 
     def _set_targets(self, goals: np.ndarray, ids=slice(None)) -> None:
         if self.mode == "kinematic":
@@ -508,23 +488,12 @@ class ArmReachVectorEnv(VectorEnv):
         return np.minimum(np.maximum(action, -1.0), 1.0)
 
     def _advance_kinematic(self, action: np.ndarray) -> None:
-        # physics.py's _step_kinematic, over all arms.
-        previous = self._angles
-        angles = previous + action * self._dt
-        np.maximum(angles, self._low, out=angles)
-        np.minimum(angles, self._high, out=angles)
-        self._rates = (angles - previous) / self._dt
-        if len(self._free):
-            angles[:, self._free] = np.mod(angles[:, self._free] + np.pi, 2 * np.pi) - np.pi
-        self._angles = angles
+        self._angles, self._rates = integrate_rates(self._angles, action, self._dt, self._low, self._high, self._free)
         self._time += self._dt
 
     def _advance_dynamic(self, action: np.ndarray) -> None:
-        # physics.py's set_action, over all arms.
         if self.mode == "position":
-            setpoint = self._ctrl + action * self.control_dt
-            np.maximum(setpoint, self._low, out=setpoint)
-            np.minimum(setpoint, self._high, out=self._ctrl)
+            advance_setpoints(self._ctrl, action, self.control_dt, self._low, self._high)
         else:
             self._ctrl[:] = action
         self._batch.step(nstep=self.n_sub_steps, stage=_STAGE_VEL)
@@ -563,42 +532,24 @@ class ArmReachVectorEnv(VectorEnv):
     # --- the task's maths, over arms --------------------------------------------------------
 
     def _observe(self, sensed: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Observations, on-goal flags and distances: ReachTask.flat_observation / on_goal / distance."""
-        task, n = self.task, self.n
-        dx = sensed[:, 3 * n] - sensed[:, 3 * (n - 1)]
-        dy = sensed[:, 3 * n + 1] - sensed[:, 3 * (n - 1) + 1]
-        on_goal = (np.abs(dx) < task.half_size) & (np.abs(dy) < task.half_size)
-        obs = np.empty((len(sensed), task.obs_size))
-        if self.mode == "kinematic":
-            # Already ~1e-16 off MuJoCo's kinematics, so the fastest forms: one gemm, np.hypot.
-            obs[:, : 4 * n] = sensed @ self._layout.T
-            distance = np.hypot(dx, dy)
-        else:
-            # Exact forms: one gemv per arm as the single env's matmul (a gemm rounds differently),
-            # and math.hypot itself (np.hypot differs from it by an ulp in ~0.6% of pairs).
-            obs[:, : 4 * n] = np.matmul(self._layout, sensed[:, :, None])[:, :, 0]
-            distance = np.fromiter(map(math.hypot, dx.tolist(), dy.tolist()), dtype=float, count=len(dx))
-        if self._base_offset is not None:
-            obs[:, : 2 * n] += self._base_offset
-        obs[:, 4 * n] = on_goal
-        if task.velocities:
-            obs[:, 4 * n + 1 :] = np.minimum(np.maximum(velocity, -MAX_JOINT_SPEED), MAX_JOINT_SPEED)
-        return obs, on_goal, distance
+        """Observations, on-goal flags and distances of the arms whose sensors these are."""
+        task, f, g = self.task, self._finger_x, self._goal_x
+        dx, dy = sensed[:, g] - sensed[:, f], sensed[:, g + 1] - sensed[:, f + 1]
+        on_goal = reach_math.inside_goal(dx, dy, task.half_size)
+        # The kinematic mode is already ~1e-16 off MuJoCo's kinematics, so it takes the fastest forms;
+        # the dynamic modes the single env's exact ones.
+        exact = self.mode != "kinematic"
+        obs = reach_math.observation(self._layout, self._base_offset, sensed, on_goal,
+                                     velocity if task.velocities else None,
+                                     np.empty((len(sensed), task.obs_size)), exact=exact)
+        return obs, on_goal, reach_math.distance(dx, dy, exact=exact)
 
     def _reward_terms(self, distance: np.ndarray, on_goal: np.ndarray) -> dict[str, np.ndarray]:
         task = self.task
-        if task.reward_type == "tolerance":
-            value = rewards.tolerance(distance, bounds=(0.0, task.half_size), margin=task.reach)
-            return {"reward_tolerance": np.asarray(value, dtype=float)}
-        return {"reward_distance": -distance / (2 * task.reach), "reward_on_goal": on_goal.astype(float)}
+        return reach_math.reward_terms(distance, on_goal, task.reward_type, task.half_size, task.reach)
 
     def _info(self, distance, on_goal, hold, success, diverged, terms) -> dict[str, np.ndarray]:
-        """ReachTask.info, one array per key."""
-        info = {"distance": distance, "on_goal": on_goal, "hold": hold, "is_success": success,
-                "diverged": diverged, **terms}
-        if self._moving:
-            info["tracking_error"] = distance.copy()
-        return info
+        return reach_math.step_info(distance, on_goal, hold, success, diverged, terms, self._moving)
 
     def _vector_info(self, info: dict[str, np.ndarray], ids: np.ndarray | None = None) -> dict:
         """Gymnasium's vector infos: each key's values over all arms, and its `_key` mask;
@@ -619,19 +570,8 @@ class ArmReachVectorEnv(VectorEnv):
 _BIT_GENERATORS = {name: getattr(np.random, name) for name in ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")}
 
 
-def _plain(value):
-    """A bit generator's state as plain Python: its arrays as lists."""
-    if isinstance(value, dict):
-        return {key: _plain(item) for key, item in value.items()}
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 def _generator(state: dict) -> np.random.Generator:
-    """A numpy Generator in the bit generator state `state` (as `_plain` gives it)."""
+    """A numpy Generator in the bit generator state `state` (as `agents.rng.get_rng_state` gives it)."""
     name = state.get("bit_generator") if isinstance(state, dict) else None
     if name not in _BIT_GENERATORS:
         raise ValueError(f"state_dict holds a generator state of bit generator {name!r}: expected one of "

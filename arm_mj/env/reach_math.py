@@ -1,0 +1,165 @@
+"""The reach task's maths, written once: observation, reward, on-goal test, hold rule and goal
+draws, as functions over arrays.
+
+Every function takes one arm's values or N arms' with a leading batch dimension (Python
+floats and bools for one arm, where the single env's hot path passes them), so `ReachTask`
+(one arm) and `ArmReachVectorEnv` (N arms) give the same numbers from the same code.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from dm_control.utils import rewards
+
+GOAL_MODES = ("random", "fixed", "square", "moving")
+REWARD_TYPES = ("tutorial", "tolerance")
+MAX_JOINT_SPEED = 20.0
+"""rad/s: observed joint velocities saturate here, as a real encoder's rate estimate does,
+so the observation has finite bounds (the arms move at a few rad/s)"""
+TUTORIAL_GOAL = (-0.1, -0.1)
+"""the tutorial's goal, (100, 100) px with the base at (200, 200) px, in metres"""
+
+
+def sensed_columns(n: int) -> tuple[int, int]:
+    """(finger x, goal x): where the finger's and the goal's xyz start in an n-joint arm's
+    sensed positions (the n points after the base, then the goal)."""
+    return 3 * (n - 1), 3 * n
+
+
+def observation_layout(n: int, reach: float, base) -> tuple[np.ndarray, np.ndarray | None]:
+    """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values
+    (points / R, then (goal - point) / 2R), and the offset that puts the base at the origin
+    (None for a base at the world origin)."""
+    layout = np.zeros((4 * n, 3 * (n + 1)))
+    for k in range(n):
+        for c in range(2):
+            layout[2 * k + c, 3 * k + c] = 1.0 / reach
+            layout[2 * n + 2 * k + c, 3 * n + c] = 0.5 / reach
+            layout[2 * n + 2 * k + c, 3 * k + c] = -0.5 / reach
+    offset = None if not np.any(base) else -np.tile(base, n) / reach
+    return layout, offset
+
+
+def observation(layout, base_offset, sensed, on_goal, velocity, out, exact: bool = True) -> np.ndarray:
+    """The flat observation written into `out`, (obs_size,) or (N, obs_size): points and
+    point-to-goal vectors from the sensed positions (3(n+1),) or (N, 3(n+1)), the on-goal
+    flag, and the joint velocities saturated at MAX_JOINT_SPEED when `velocity` is not None.
+
+    `exact` takes one matrix-vector product per arm, the single env's rounding; without it one
+    matrix product over all arms, faster and within ~1e-16.
+    """
+    n4 = layout.shape[0]
+    if exact:
+        np.matmul(layout, sensed[..., None], out=out[..., :n4, None])
+    else:
+        np.matmul(sensed, layout.T, out=out[..., :n4])
+    if base_offset is not None:
+        out[..., : n4 // 2] += base_offset
+    out[..., n4] = on_goal
+    if velocity is not None:
+        speed = out[..., n4 + 1 :]
+        np.maximum(velocity, -MAX_JOINT_SPEED, out=speed)
+        np.minimum(speed, MAX_JOINT_SPEED, out=speed)
+    return out
+
+
+def inside_goal(dx, dy, half_size):
+    """The finger is strictly inside the goal square: goal minus finger (dx, dy) under its
+    half side on both axes."""
+    return (abs(dx) < half_size) & (abs(dy) < half_size)
+
+
+def distance(dx, dy, exact: bool = True):
+    """|(dx, dy)|: `math.hypot` itself, per arm when `exact`; else `np.hypot`, which differs
+    from it by an ulp in ~0.6% of pairs."""
+    if isinstance(dx, float):
+        return math.hypot(dx, dy)
+    if exact:
+        return np.fromiter(map(math.hypot, dx.tolist(), dy.tolist()), dtype=float, count=len(dx))
+    return np.hypot(dx, dy)
+
+
+def reward_terms(distance, on_goal, reward: str, half_size: float, reach: float) -> dict:
+    """The reward's terms; the reward is exactly their sum (`total_reward`).
+
+    'tutorial': -distance / 2R and 1 on the goal; 'tolerance': dm_control's tolerance of the
+    distance, 1 within the square's half side, a Gaussian fall-off over a margin of R.
+    """
+    if reward == "tolerance":
+        return {"reward_tolerance": rewards.tolerance(distance, bounds=(0.0, half_size), margin=reach)}
+    return {"reward_distance": -distance / (2 * reach), "reward_on_goal": on_goal * 1.0}
+
+
+def total_reward(terms: dict):
+    """The reward: 0 plus each term, in order."""
+    return sum(terms.values())
+
+
+def next_hold(hold, on_goal):
+    """The hold counter after a step: one more on the goal, back to 0 off it."""
+    return (hold + 1) * on_goal
+
+
+def held(hold, hold_steps: int, moving: bool):
+    """The hold rule: more than `hold_steps` consecutive on-goal steps; never for a moving goal."""
+    return (hold > hold_steps) & (not moving)
+
+
+# --- draws, from one arm's generator (`uniform` of a RandomState or a Generator) ---------------
+
+
+def start_ranges(joint_ranges: np.ndarray) -> np.ndarray:
+    """(n, 2): the range each joint's start angle is drawn from, its own, or ±π for a free joint."""
+    return np.where(np.isinf(joint_ranges), np.sign(joint_ranges) * np.pi, joint_ranges)
+
+
+def draw_start(random, ranges: np.ndarray, limited: np.ndarray, curled_starts: float) -> np.ndarray:
+    """A start pose: uniform over each joint's range (`ranges`, (n, 2), ±π for a free joint), or,
+    in a `curled_starts` share of episodes, every `limited` joint turned to one side drawn per
+    episode (its drawn magnitude kept, clipped to its range)."""
+    angles = random.uniform(ranges[:, 0], ranges[:, 1])
+    # No draw beyond the pose unless curled starts are asked for: the uniform starts' stream stays as it was.
+    if curled_starts > 0 and random.uniform() < curled_starts:
+        side = 1.0 if random.uniform() < 0.5 else -1.0
+        angles[limited] = np.clip(side * np.abs(angles[limited]), ranges[limited, 0], ranges[limited, 1])
+    return angles
+
+
+def draw_goal(random, goal_mode: str, fixed_goal: np.ndarray, reach: float, r_min: float, r_max: float) -> np.ndarray:
+    """A goal (x, y) from the base, as `goal_mode` draws one: fixed, uniform over the square of
+    side 2R ('square'), or area-uniform over the reachable annulus r_min..r_max (the others)."""
+    if goal_mode == "fixed":
+        return fixed_goal.copy()
+    if goal_mode == "square":
+        return random.uniform(-reach, reach, size=2)
+    radius = np.sqrt(random.uniform(r_min**2, r_max**2))
+    angle = random.uniform(-np.pi, np.pi)
+    return radius * np.array([np.cos(angle), np.sin(angle)])
+
+
+def draw_circle(random, r_min: float, reach: float, half_size: float, goal_speed: float) -> np.ndarray:
+    """A moving goal's path, (radius, phase, angular speed, direction): a circle about the base,
+    kept off the reach limits so that the whole path is reachable."""
+    radius = random.uniform(max(r_min, 0.3 * reach) + half_size, 0.9 * reach)
+    phase = random.uniform(-np.pi, np.pi)
+    direction = 1.0 if random.uniform() < 0.5 else -1.0
+    return np.array([radius, phase, goal_speed / radius, direction])
+
+
+def circle_point(circle: np.ndarray, t) -> np.ndarray:
+    """The moving goal at time `t` (s) on `circle`, (4,) or (N, 4): (2,) or (N, 2)."""
+    radius, phase, omega, direction = np.moveaxis(circle, -1, 0)
+    angle = phase + direction * omega * t
+    return radius[..., None] * np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+
+
+def step_info(distance, on_goal, hold, success, diverged, terms: dict, moving: bool) -> dict:
+    """A step's info: distance (m), on-goal flag, hold counter, the hold rule's success, whether the
+    simulation diverged, the reward's terms, and for a moving goal its tracking error (m)."""
+    info = {"distance": distance, "on_goal": on_goal, "hold": hold, "is_success": success,
+            "diverged": diverged, **terms}
+    if moving:
+        info["tracking_error"] = distance.copy() if isinstance(distance, np.ndarray) else distance
+    return info
