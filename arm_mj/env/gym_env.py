@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from arm_mj.env.dm_environment import build
 from arm_mj.env.models import load_arm
-from arm_mj.env.registration import GENERIC_ID, default_time_limit
+from arm_mj.env.registration import GENERIC_ID, check_id_arm, default_time_limit
 from arm_mj.env.step import advance
 from arm_mj.env.task import CONTROL_DT, ReachOptions, check_seed
 
@@ -87,6 +87,7 @@ class ArmReachEnv(gym.Env):
     | control_dt | 0.1 | seconds per action |
     | physics_dt | None | MuJoCo timestep in the dynamic modes (None: the model's, 5 ms) |
     | render_mode | None | "rgb_array" or None |
+    | id_joints | None | set by a bundled id's registration: the joint count its time limit is for |
     | width, height, camera | 320, 240, "top" | frames of `render()`; "top" and "perspective" are framed from the reach, other names are the model's cameras |
 
     ## Version History
@@ -105,12 +106,14 @@ class ArmReachEnv(gym.Env):
         width: int = 320,
         height: int = 240,
         camera: str = "top",
+        id_joints: int | None = None,
         **options,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode '{render_mode}' is not supported: use 'rgb_array' or None")
         options = ReachOptions.of(**options)
         self.physics, self.task = build(model, mode, options)
+        check_id_arm(id_joints, self.task.n, model, mode)
         control_dt = options.control_dt
         self.n_sub_steps = control.compute_n_steps(control_dt, self.physics.timestep())
         low, high = self.task.observation_bounds()

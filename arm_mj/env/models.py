@@ -19,6 +19,8 @@ from arm_mj.env import generate
 from arm_mj.env.assets import FINGER_SITE, TARGET_BODY, assets_dir
 
 MODES = ("kinematic", "position", "torque")
+MIN_JOINT_RANGE = 0.1
+"""rad: a limited joint's range must be at least this wide; ±2.5 read as degrees is 0.087 rad"""
 
 # Used when a user's own model has no `servo` / `motor` default class; the same
 # numbers as assets/common.xml.
@@ -136,6 +138,7 @@ def arm_from_spec(spec: mujoco.MjSpec, mode: str = "torque", name: str | None = 
     except Exception as err:
         raise ModelError(f"MuJoCo could not compile {where} in {mode} mode: {err}") from err
     _check_chain(model, joint_names, where)
+    _check_numbers(model, joint_names, where)
     link_lengths = _measure_links(model, joint_names, where)
     ranges = np.array(
         [
@@ -172,6 +175,13 @@ def _validate(spec: mujoco.MjSpec, path: Path) -> list[str]:
             )
         if not joint.name:
             raise ModelError(f"{path}: every joint must be named; {expected}.")
+        low, high = joint.range
+        if joint.limited != mujoco.mjtLimited.mjLIMITED_FALSE and low > high:
+            raise ModelError(
+                f"{path}: joint '{joint.name}' has range=\"{low:g} {high:g}\", lower above upper, which MuJoCo "
+                f"would make an unlimited joint: give the lower limit first (radians with <compiler "
+                f"angle=\"radian\"/>, else degrees)."
+            )
         axis = np.asarray(joint.axis, dtype=float)
         if not np.allclose(axis / np.linalg.norm(axis), [0, 0, 1]):
             raise ModelError(
@@ -244,6 +254,25 @@ def _add_sensors(spec: mujoco.MjSpec, joint_names: list[str]) -> None:
     spec.add_sensor(name=f"{SENSOR_PREFIX}target", type=framepos, objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=TARGET_BODY)
     for name in joint_names:
         spec.add_sensor(name=f"{SENSOR_PREFIX}{name}_velocity", type=jointvel, objtype=mujoco.mjtObj.mjOBJ_JOINT, objname=name)
+
+
+def _check_numbers(model: mujoco.MjModel, joint_names: list[str], path) -> None:
+    """The timestep and the joint ranges, as compiled (seconds, radians)."""
+    timestep = float(model.opt.timestep)
+    if not 0 < timestep < np.inf:
+        raise ModelError(f"{path}: <option timestep=\"{timestep:g}\"> is not a positive number of seconds: "
+                         f"set e.g. <option timestep=\"0.005\"/>.")
+    for name in joint_names:
+        joint = model.joint(name).id
+        if not model.jnt_limited[joint]:
+            continue
+        low, high = model.jnt_range[joint]
+        if high - low < MIN_JOINT_RANGE:
+            raise ModelError(
+                f"{path}: joint '{name}' may turn only from {low:.4g} to {high:.4g} rad, under {MIN_JOINT_RANGE} "
+                f"rad: MuJoCo reads range in degrees unless the file has <compiler angle=\"radian\"/>; add it if "
+                f"the numbers are radians, or widen the range."
+            )
 
 
 def _check_chain(model: mujoco.MjModel, joint_names: list[str], path: Path) -> None:

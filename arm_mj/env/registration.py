@@ -20,17 +20,36 @@ def default_time_limit(n_joints: int) -> int:
 
 
 def env_id(model: str, mode: str) -> str:
-    """('two_link', 'torque') -> 'arm_mj/TwoLinkTorque-v0'."""
-    arm = {v: k for k, v in ARMS.items()}[model]
-    name = {v: k for k, v in MODE_NAMES.items()}[mode]
-    return f"arm_mj/{arm}{name}-v0"
+    """('two_link', 'torque') -> 'arm_mj/TwoLinkTorque-v0': the id of a bundled arm in a mode,
+    both named in lower case as everywhere else; a ValueError names the choices."""
+    arms = {v: k for k, v in ARMS.items()}
+    names = {v: k for k, v in MODE_NAMES.items()}
+    if model not in arms:
+        raise ValueError(f"no id for the arm {model!r}: the ids name the bundled arms {', '.join(arms)}; "
+                         f"for another arm use gym.make({GENERIC_ID!r}, model=..., mode=...)")
+    if mode not in names:
+        raise ValueError(f"unknown mode {mode!r}: choose one of {', '.join(names)}")
+    return f"arm_mj/{arms[model]}{names[mode]}-v0"
+
+
+def check_id_arm(id_joints: int | None, n_joints: int, model, mode: str) -> None:
+    """A ValueError unless an id's arm (of `id_joints` joints, None for the generic id) has
+    `n_joints`: a bundled id's time limit, 100 x id_joints, would not be this arm's."""
+    if id_joints is not None and id_joints != n_joints:
+        name, limit = str(model), default_time_limit(n_joints)
+        raise ValueError(
+            f"model={name!r} has {n_joints} joints, but this id is for {id_joints}, with Gymnasium's time limit of "
+            f"{default_time_limit(id_joints)} steps: use gym.make({GENERIC_ID!r}, model={name!r}, mode={mode!r}, "
+            f"max_episode_steps={limit}), or gym.make_vec({GENERIC_ID!r}, ...), which takes {limit} from the arm"
+        )
 
 
 VECTOR_ENTRY_POINT = "arm_mj.env.vector:ArmReachVectorEnv"
 """what gym.make_vec(id, num_envs=N) builds by default; vectorization_mode="sync" or "async" still wraps single envs"""
 
 GENERIC_ID = "arm_mj/Arm-v0"
-"""any arm: gym.make(GENERIC_ID, model="path/to/arm.xml", mode=..., max_episode_steps=...)"""
+"""any arm: gym.make(GENERIC_ID, model="path/to/arm.xml", mode=..., max_episode_steps=...) (the
+single env has no time limit without max_episode_steps; the vector env's is 100 x joints)"""
 
 
 def register_envs() -> None:
@@ -47,5 +66,5 @@ def register_envs() -> None:
                     entry_point="arm_mj.env.gym_env:ArmReachEnv",
                     vector_entry_point=VECTOR_ENTRY_POINT,
                     max_episode_steps=default_time_limit(n_joints),
-                    kwargs={"model": model, "mode": mode},
+                    kwargs={"model": model, "mode": mode, "id_joints": n_joints},
                 )

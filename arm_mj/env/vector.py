@@ -34,7 +34,7 @@ from arm_mj.env import reach_math
 from arm_mj.env.dm_environment import build
 from arm_mj.env.models import FINGER_SITE, SENSOR_PREFIX, TARGET_BODY
 from arm_mj.env.physics import DivergenceWarning, advance_setpoints, integrate_rates
-from arm_mj.env.registration import default_time_limit
+from arm_mj.env.registration import check_id_arm, default_time_limit
 from arm_mj.env.task import CONTROL_DT, ReachOptions, check_seed
 
 _STAGE_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
@@ -99,7 +99,8 @@ class ArmReachVectorEnv(VectorEnv):
     `num_envs`, `max_episode_steps`, `nthread` (threads of the dynamic modes'
     MuJoCo batch, default min(CPUs, num_envs)), and the single env's
     arguments: model, mode, goal_mode, goal, goal_speed, hold_steps, reward,
-    velocities, curled_starts, control_dt, physics_dt. `render_mode` must be None: the
+    velocities, goal_size, curled_starts, control_dt, physics_dt (`ReachOptions`), and
+    id_joints (a bundled id's joint count). `render_mode` must be None: the
     vector env does not render (use the single env for frames).
 
     ## Version History
@@ -121,6 +122,7 @@ class ArmReachVectorEnv(VectorEnv):
         width: int = 320,
         height: int = 240,
         camera: str = "top",
+        id_joints: int | None = None,
         **options,
     ):
         if render_mode is not None:
@@ -138,6 +140,7 @@ class ArmReachVectorEnv(VectorEnv):
         options = ReachOptions.of(**options)
         control_dt = options.control_dt
         physics, task = build(model, mode, options)
+        check_id_arm(id_joints, task.n, model, mode)
         self.num_envs = N = int(num_envs)
         self.task = task
         """the single arm's task: its constants, and the goal draws of `sample_goal`"""

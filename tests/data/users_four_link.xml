@@ -2,8 +2,9 @@
      only: hinge joints about z in one chain, a site named finger at the tip, a mocap
      body named target. No shared defaults, no servo/motor classes, no cameras: arm_mj
      supplies the actuator numbers and frames the views from the reach. Links of
-     0.15, 0.12, 0.08 and 0.05 m. -->
+     0.15, 0.12, 0.08 and 0.05 m; joint ranges in radians. -->
 <mujoco model="users_four_link">
+  <compiler angle="radian" autolimits="true"/>
   <option timestep="0.005" integrator="implicitfast"/>
   <worldbody>
     <light pos="0 0 1.5" dir="0 0 -1" directional="true"/>
