@@ -382,7 +382,7 @@ def test_gym_make_reports_the_same_errors():
     ("two_link", (0.21, 0.0), r"is 0.210 m from the base, outside the reachable annulus"),
     ("two_link", (0.15, 0.15), r"is 0.212 m from the base"),  # inside the 2R square, beyond the reach
     ("two_link", (0.01, 0.0), r"is 0.010 m from the base, outside the reachable annulus 0.03\d m"),  # the hole
-    ("two_link", (0.5, 0.0), "outside the square of side 2R"),  # the old check's words stay
+    ("two_link", (0.5, 0.0), "outside the square of side 2R"),  # beyond the 2R square: the message says so too
     ("three_link", (0.31, 0.0), r"0.310 m from the base, outside the reachable annulus 0.00\d m <= r <= 0.300 m"),
 ])
 def test_fixed_goal_outside_the_reachable_annulus_is_refused(model, goal, message):

@@ -226,3 +226,42 @@ def test_position_servo_and_torque_arm_stop_within_a_control_step():
         env.step(np.zeros(2))
         moved = np.abs(env.physics.joint_angles() - before).max()
         assert moved < 1e-4, (mode, moved)
+
+
+def test_the_task_maths_gives_one_arm_and_n_arms_the_same_numbers():
+    from arm_mj.env import reach_math
+
+    rng = np.random.default_rng(0)
+    n, N, half, reach = 3, 64, 0.02, 0.3
+    sensed = rng.uniform(-0.3, 0.3, (N, 3 * (n + 1)))
+    velocity = rng.uniform(-30, 30, (N, n))
+    layout, offset = reach_math.observation_layout(n, reach, np.array([0.05, -0.02]))
+    f, g = reach_math.sensed_columns(n)
+    dx, dy = sensed[:, g] - sensed[:, f], sensed[:, g + 1] - sensed[:, f + 1]
+    dx[:8], dy[:8] = rng.uniform(-0.03, 0.03, (2, 8))  # some on the goal
+    on_goal = reach_math.inside_goal(dx, dy, half)
+    assert 0 < on_goal.sum() < N
+    distance = reach_math.distance(dx, dy)
+    obs = reach_math.observation(layout, offset, sensed, on_goal, velocity, np.empty((N, 4 * n + 1 + n)))
+    hold = rng.integers(0, 60, N)
+    for reward in reach_math.REWARD_TYPES:
+        terms = reach_math.reward_terms(distance, on_goal, reward, half, reach)
+        total = reach_math.total_reward(terms)
+        for i in range(N):
+            x, y = dx[i].item(), dy[i].item()
+            one_goal = reach_math.inside_goal(x, y, half)
+            assert one_goal is bool(on_goal[i]) and reach_math.distance(x, y) == distance[i]
+            one = reach_math.reward_terms(reach_math.distance(x, y), one_goal, reward, half, reach)
+            assert list(one) == list(terms) and [one[k] for k in one] == [terms[k][i] for k in terms]
+            assert reach_math.total_reward(one) == total[i]
+            single = reach_math.observation(layout, offset, sensed[i], one_goal, velocity[i], np.empty(4 * n + 1 + n))
+            np.testing.assert_array_equal(single, obs[i])
+            assert reach_math.next_hold(int(hold[i]), one_goal) == reach_math.next_hold(hold, on_goal)[i]
+            assert reach_math.held(int(hold[i]), 50, False) == reach_math.held(hold, 50, False)[i]
+    assert not reach_math.held(hold, 0, True).any()
+    assert (np.abs(obs[:, 4 * n + 1 :]) <= reach_math.MAX_JOINT_SPEED).all() and obs[:, 4 * n].sum() == on_goal.sum()
+    circles = np.stack([reach_math.draw_circle(np.random.default_rng(i), 0.01, reach, half, 0.05) for i in range(4)])
+    t = np.array([0.0, 0.1, 2.5, 10.0])
+    np.testing.assert_array_equal(reach_math.circle_point(circles, t),
+                                  [reach_math.circle_point(c, s) for c, s in zip(circles, t.tolist())])
+    np.testing.assert_allclose(np.linalg.norm(reach_math.circle_point(circles, t), axis=1), circles[:, 0])

@@ -120,7 +120,7 @@ def draw_start(random, ranges: np.ndarray, limited: np.ndarray, curled_starts: f
     in a `curled_starts` share of episodes, every `limited` joint turned to one side drawn per
     episode (its drawn magnitude kept, clipped to its range)."""
     angles = random.uniform(ranges[:, 0], ranges[:, 1])
-    # No draw beyond the pose unless curled starts are asked for: the uniform starts' stream stays as it was.
+    # No draw beyond the pose unless curled starts are asked for: uniform starts draw the same stream either way.
     if curled_starts > 0 and random.uniform() < curled_starts:
         side = 1.0 if random.uniform() < 0.5 else -1.0
         angles[limited] = np.clip(side * np.abs(angles[limited]), ranges[limited, 0], ranges[limited, 1])

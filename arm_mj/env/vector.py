@@ -3,13 +3,10 @@ of N `ArmReachEnv`s seeded seed + i.
 
 The dynamic modes step MuJoCo's `mujoco.batch.Batch` (one MjData per arm, on a
 thread pool that runs without the GIL), which is bit-identical to the single
-env's loop of mj_step2, mj_step(nstep - 1), mj_step1. Measured on the 2-core
-test machine, 3-link torque arm, arm-steps/s at N = 4 / 64 / 256: Batch with 2
-threads 14.3k / 18.3k / 21.7k; Batch with 1 thread 7.9k / 9.3k / 11.8k; a plain
-Python loop of those three calls per arm 6.9k / 9.6k / 12.0k; `mujoco.rollout`
-with 2 threads 8.4k / 16.8k / 20.4k, and it only records the sensors one
-substep behind, so it needs an extra substep per control step. The kinematic
-mode is numpy over all arms at once.
+env's loop of mj_step2, mj_step(nstep - 1), mj_step1, and faster than a Python
+loop of those calls or `mujoco.rollout` (which records the sensors one substep
+behind). The kinematic mode is numpy over all arms at once. The task's maths is
+`arm_mj.env.reach_math`'s, as the single env's.
 """
 
 from __future__ import annotations
