@@ -127,7 +127,7 @@ class ArmReachEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         check_seed(seed)
         options = self.task.reset_options(options)
-        super().reset(seed=seed)
+        super().reset(seed=None if seed is None else int(seed))
         # The task draws every random number of the episode from the env's generator.
         self.task.random = self.np_random
         with self.physics.reset_context():

@@ -25,7 +25,8 @@ def integrate_rates(previous, rates, dt: float, low, high, free) -> tuple[np.nda
     np.minimum(angles, high, out=angles)
     velocities = (angles - previous) / dt
     if len(free):
-        angles[..., free] = np.mod(angles[..., free] + np.pi, 2 * np.pi) - np.pi
+        joints = angles.T  # joint-major: one arm's angles, or one row per joint of N arms'
+        joints[free] = np.mod(joints[free] + np.pi, 2 * np.pi) - np.pi
     return angles, velocities
 
 

@@ -47,20 +47,23 @@ def observation(layout, base_offset, sensed, on_goal, velocity, out, exact: bool
     point-to-goal vectors from the sensed positions (3(n+1),) or (N, 3(n+1)), the on-goal
     flag, and the joint velocities saturated at MAX_JOINT_SPEED when `velocity` is not None.
 
-    `exact` takes one matrix-vector product per arm, the single env's rounding; without it one
-    matrix product over all arms, faster and within ~1e-16.
+    One arm's values come from one matrix-vector product; N arms' from one per arm with `exact`
+    (rounded as one arm's), else from one matrix product over all arms (faster, within ~1e-16).
     """
     n4 = layout.shape[0]
-    if exact:
-        np.matmul(layout, sensed[..., None], out=out[..., :n4, None])
+    if sensed.ndim == 1:
+        np.matmul(layout, sensed, out=out[:n4])
+    elif exact:
+        np.matmul(layout, sensed[:, :, None], out=out[:, :n4, None])
     else:
-        np.matmul(sensed, layout.T, out=out[..., :n4])
+        np.matmul(sensed, layout.T, out=out[:, :n4])
     if base_offset is not None:
         out[..., : n4 // 2] += base_offset
-    out[..., n4] = on_goal
+    values = out.T  # value-major: one arm's observation, or one row per value of N arms'
+    values[n4] = on_goal
     if velocity is not None:
-        speed = out[..., n4 + 1 :]
-        np.maximum(velocity, -MAX_JOINT_SPEED, out=speed)
+        speed = values[n4 + 1 :]
+        np.maximum(velocity.T, -MAX_JOINT_SPEED, out=speed)
         np.minimum(speed, MAX_JOINT_SPEED, out=speed)
     return out
 
@@ -79,6 +82,11 @@ def distance(dx, dy, exact: bool = True):
     if exact:
         return np.fromiter(map(math.hypot, dx.tolist(), dy.tolist()), dtype=float, count=len(dx))
     return np.hypot(dx, dy)
+
+
+def distance_and_on_goal(dx, dy, half_size, exact: bool = True):
+    """(`distance`, `inside_goal`) of one read of the sensors: reward and info need both every step."""
+    return distance(dx, dy, exact), inside_goal(dx, dy, half_size)
 
 
 def reward_terms(distance, on_goal, reward: str, half_size: float, reach: float) -> dict:

@@ -328,9 +328,7 @@ class ReachTask(base.Task):
         return reach_math.distance(*self.finger_to_goal(physics))
 
     def _distance_and_on_goal(self, physics: ArmPhysics) -> tuple[float, bool]:
-        # Both from one read of the sensors: reward and info need the pair on every step.
-        dx, dy = self.finger_to_goal(physics)
-        return reach_math.distance(dx, dy), reach_math.inside_goal(dx, dy, self.half_size)
+        return reach_math.distance_and_on_goal(*self.finger_to_goal(physics), self.half_size)
 
     def observation_layout(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values,

@@ -128,12 +128,10 @@ class ArmReachVectorEnv(VectorEnv):
                 f"make a single env with gym.make(..., render_mode='rgb_array') for frames"
             )
         for name, value in (("num_envs", num_envs), ("max_episode_steps", max_episode_steps), ("nthread", nthread)):
-            if value is not None and (isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral)
-                                      or value < 1):
+            if (value is None and name == "num_envs") or value is not None and (
+                    isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < 1):
                 raise ValueError(f"{name} must be a whole number >= 1, got {value!r}"
                                  + ("" if name == "num_envs" else ", or None for the default"))
-        if num_envs is None:
-            raise ValueError("num_envs must be a whole number >= 1, got None")
         options = ReachOptions.of(**options)
         control_dt = options.control_dt
         physics, task = build(model, mode, options)
@@ -248,6 +246,7 @@ class ArmReachVectorEnv(VectorEnv):
                 raise ValueError(f"seed is a list of {len(seeds)} seeds: give one per arm, num_envs={N}")
             for i, s in enumerate(seeds):
                 check_seed(s, f"seed[{i}]")
+            seeds = [None if s is None else int(s) for s in seeds]
         else:
             check_seed(seed)
             seeds = [int(seed) + i for i in range(N)]
@@ -534,15 +533,15 @@ class ArmReachVectorEnv(VectorEnv):
     def _observe(self, sensed: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Observations, on-goal flags and distances of the arms whose sensors these are."""
         task, f, g = self.task, self._finger_x, self._goal_x
-        dx, dy = sensed[:, g] - sensed[:, f], sensed[:, g + 1] - sensed[:, f + 1]
-        on_goal = reach_math.inside_goal(dx, dy, task.half_size)
         # The kinematic mode is already ~1e-16 off MuJoCo's kinematics, so it takes the fastest forms;
         # the dynamic modes the single env's exact ones.
         exact = self.mode != "kinematic"
+        dx, dy = sensed[:, g] - sensed[:, f], sensed[:, g + 1] - sensed[:, f + 1]
+        distance, on_goal = reach_math.distance_and_on_goal(dx, dy, task.half_size, exact)
         obs = reach_math.observation(self._layout, self._base_offset, sensed, on_goal,
                                      velocity if task.velocities else None,
                                      np.empty((len(sensed), task.obs_size)), exact=exact)
-        return obs, on_goal, reach_math.distance(dx, dy, exact=exact)
+        return obs, on_goal, distance
 
     def _reward_terms(self, distance: np.ndarray, on_goal: np.ndarray) -> dict[str, np.ndarray]:
         task = self.task
