@@ -235,3 +235,33 @@ def test_the_example_arm_has_its_ranges_in_radians():
 
 def test_model_errors_are_value_errors_for_the_clis():
     assert issubclass(ModelError, ValueError)
+
+
+@pytest.mark.parametrize("model", [None, 3])
+def test_a_model_that_is_neither_a_name_nor_a_path_is_named(model):
+    with pytest.raises(ModelError, match=f"model must be a bundled arm's name or the path to an MJCF file, got {model}"):
+        dm_environment.load(model=model)
+
+
+def test_dm_env_refuses_a_seed_its_random_state_cannot_take():
+    with pytest.raises(ValueError, match=r"seed must be below 2\*\*32 for dm_env's RandomState, got 1099511627776"):
+        dm_environment.load(seed=2**40)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(width="x"), "frame width must be a positive integer number of pixels, got 'x'"),
+    (dict(height=0), "frame height must be a positive integer number of pixels, got 0"),
+    (dict(camera="side"), "no camera named 'side' in the model; it has: top, perspective"),
+])
+def test_frame_settings_are_checked_when_the_env_is_made(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make("arm_mj/TwoLinkTorque-v0", render_mode="rgb_array", **kwargs)
+
+
+def test_actions_that_are_not_numbers_are_named(single, vector):
+    single.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action 'a' is not 2 numbers: pass one value per joint, in \[-1, 1\]"):
+        single.step("a")
+    vector.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions 'ab' are not numbers: pass a \(2, 2\) array, one row per arm"):
+        vector.step("ab")

@@ -120,6 +120,10 @@ class ArmReachEnv(gym.Env):
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.task.n,), dtype=np.float32)
         self.metadata = {**self.metadata, "render_fps": 1.0 / control_dt}
+        if render_mode is not None:
+            from arm_mj.env.frames import check_frame_settings
+
+            check_frame_settings(self.physics.model.ptr, width, height, camera, framed=True)  # now, not at the first frame
         self.render_mode = render_mode
         self.render_size = (width, height, camera)
         self._renderer = None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import os
 from pathlib import Path
 
 import mujoco
@@ -50,6 +51,9 @@ def resolve_model_path(name_or_path: str | Path) -> Path | None:
     """Turn `--model` into a file: a bundled name ('two_link', 'three_link.xml') or a path
     to the user's own MJCF arm. None for a bundled arm built by arm_mj.env.generate
     ('five_link'), which has no file."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise ModelError(f"model must be a bundled arm's name or the path to an MJCF file, got {name_or_path!r}: "
+                         f"pass e.g. model='two_link'")
     candidate = Path(name_or_path).expanduser()
     if candidate.is_file():
         return candidate.resolve()

@@ -168,6 +168,8 @@ class ReachTask(base.Task):
         options = ReachOptions() if options is None else options
         if not isinstance(random, (np.random.RandomState, np.random.Generator)):
             check_seed(random)
+            if random is not None and random >= 2**32:
+                raise ValueError(f"seed must be below 2**32 for dm_env's RandomState, got {random}: pass a smaller one")
         super().__init__(random=random)
         self._generator = np.random.RandomState(random) if not isinstance(
             random, (np.random.RandomState, np.random.Generator)) else random
@@ -291,7 +293,10 @@ class ReachTask(base.Task):
     # --- step -----------------------------------------------------------------------------
 
     def before_step(self, action, physics: ArmPhysics) -> None:
-        action = np.asarray(action, dtype=float)
+        try:
+            action = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"action {action!r} is not {self.n} numbers: pass one value per joint, in [-1, 1]") from None
         if action.shape != (self.n,):
             raise ValueError(f"action has shape {action.shape}, expected ({self.n},): one value per joint")
         # One dot product screens for NaN / inf cheaply; the exact test runs only when it fails.

@@ -472,7 +472,11 @@ class ArmReachVectorEnv(VectorEnv):
     # --- one control step -------------------------------------------------------------------
 
     def _check_actions(self, actions) -> np.ndarray:
-        action = np.asarray(actions, dtype=float)
+        try:
+            action = np.asarray(actions, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions {actions!r} are not numbers: pass a ({self.num_envs}, {self.n}) array, one row "
+                             f"per arm, in [-1, 1]") from None
         if action.shape != (self.num_envs, self.n):
             raise ValueError(
                 f"actions have shape {action.shape}, expected ({self.num_envs}, {self.n}): one row per arm"
