@@ -140,11 +140,11 @@ class ArmReachEnv(gym.Env):
                 self.physics.set_joint_angles(options["joint_angles"])
             if "goal" in options:
                 self.physics.set_target(options["goal"])
-        return self.task.flat_observation(self.physics), self.task.info(self.physics)
+        return self.task.observation_and_info(self.physics)
 
     def step(self, action):
         outcome = advance(self.physics, self.task, action, self.n_sub_steps)
-        observation, info = self.task.flat_observation(self.physics), self.task.info(self.physics)
+        observation, info = self.task.observation_and_info(self.physics)
         return observation, outcome.reward, outcome.terminated, outcome.truncated, info
 
     def render(self):

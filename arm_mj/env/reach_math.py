@@ -84,11 +84,6 @@ def distance(dx, dy, exact: bool = True):
     return np.hypot(dx, dy)
 
 
-def distance_and_on_goal(dx, dy, half_size, exact: bool = True):
-    """(`distance`, `inside_goal`) of one read of the sensors: reward and info need both every step."""
-    return distance(dx, dy, exact), inside_goal(dx, dy, half_size)
-
-
 def reward_terms(distance, on_goal, reward: str, half_size: float, reach: float) -> dict:
     """The reward's terms; the reward is exactly their sum (`total_reward`).
 

@@ -333,7 +333,8 @@ class ReachTask(base.Task):
         return reach_math.distance(*self.finger_to_goal(physics))
 
     def _distance_and_on_goal(self, physics: ArmPhysics) -> tuple[float, bool]:
-        return reach_math.distance_and_on_goal(*self.finger_to_goal(physics), self.half_size)
+        dx, dy = self.finger_to_goal(physics)
+        return reach_math.distance(dx, dy), reach_math.inside_goal(dx, dy, self.half_size)
 
     def observation_layout(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The (4n, 3(n+1)) matrix from sensed positions to the first 4n observation values,
@@ -342,11 +343,12 @@ class ReachTask(base.Task):
 
     # --- observation, reward, termination ---------------------------------------------------
 
-    def flat_observation(self, physics: ArmPhysics) -> np.ndarray:
-        """The observation as one vector, in the tutorial's layout (velocities last)."""
+    def flat_observation(self, physics: ArmPhysics, on_goal: bool | None = None) -> np.ndarray:
+        """The observation as one vector, in the tutorial's layout (velocities last); `on_goal`,
+        when the caller has it, saves reading it again."""
         return reach_math.observation(self._layout, self._base_offset, physics.sensed_positions,
-                                      self.on_goal(physics), physics.sensed_velocities if self.velocities else None,
-                                      np.empty(self.obs_size))
+                                      self.on_goal(physics) if on_goal is None else on_goal,
+                                      physics.sensed_velocities if self.velocities else None, np.empty(self.obs_size))
 
     def get_observation(self, physics: ArmPhysics) -> collections.OrderedDict:
         obs = self.flat_observation(physics)
@@ -429,6 +431,11 @@ class ReachTask(base.Task):
         return None
 
     def info(self, physics: ArmPhysics) -> dict:
+        return self.observation_and_info(physics)[1]
+
+    def observation_and_info(self, physics: ArmPhysics) -> tuple[np.ndarray, dict]:
+        """`flat_observation` and `info` from one read of the sensors."""
         distance, on_goal = self._distance_and_on_goal(physics)
-        return reach_math.step_info(distance, on_goal, self.hold, self.succeeded, physics.diverged,
+        info = reach_math.step_info(distance, on_goal, self.hold, self.succeeded, physics.diverged,
                                     self._reward_terms(distance, on_goal), self.goal_mode == "moving")
+        return self.flat_observation(physics, on_goal), info

@@ -541,7 +541,7 @@ class ArmReachVectorEnv(VectorEnv):
         # the dynamic modes the single env's exact ones.
         exact = self.mode != "kinematic"
         dx, dy = sensed[:, g] - sensed[:, f], sensed[:, g + 1] - sensed[:, f + 1]
-        distance, on_goal = reach_math.distance_and_on_goal(dx, dy, task.half_size, exact)
+        distance, on_goal = reach_math.distance(dx, dy, exact), reach_math.inside_goal(dx, dy, task.half_size)
         obs = reach_math.observation(self._layout, self._base_offset, sensed, on_goal,
                                      velocity if task.velocities else None,
                                      np.empty((len(sensed), task.obs_size)), exact=exact)
