@@ -114,8 +114,7 @@ def test_a_run_trains_on_curled_starts_and_is_evaluated_on_uniform_ones(tmp_path
     monkeypatch.setattr(training, "make_vector_env", recording(training.make_vector_env, "vector"))
     cfg = TrainConfig(model="three_link", mode="kinematic", total_steps=120, eval_every=120, eval_episodes=2,
                       num_envs=2, curled_starts=0.75, out=str(tmp_path / "run"), threads=1)
-    agent = default_agent_config("kinematic", "three_link", actor_hidden=(16,), critic_hidden=(16,), batch_size=16,
-                                 learning_starts=40)
+    agent = default_agent_config(actor_hidden=(16,), critic_hidden=(16,), batch_size=16, learning_starts=40)
     summary = training.train(cfg, agent, progress=False)
     assert ("vector", 0.75) in made
     assert {share for kind, share in made if kind == "single"} == {0.0}  # the held-out evaluation's envs
