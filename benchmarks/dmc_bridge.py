@@ -35,7 +35,7 @@ from gymnasium import spaces
 from agents.rng import get_rng_state, set_rng_state
 from arm_mj.run.checkpoint import write_json
 from arm_mj.run.config import AGENT_DEFAULTS
-from arm_mj.run.loop import RunMismatchError, Schedule, config_changes, train_agent
+from arm_mj.run.loop import RunMismatchError, RunSpec, Schedule, config_changes, train_agent
 from benchmarks.sweep import BackendError, add_backend_arguments, check_backend_arguments, run_cells_from_args
 
 PUBLISHED_500K = {"easy": (964, 12), "hard": (974, 16)}
@@ -174,13 +174,13 @@ def run(spec: BridgeRun, directory: str | Path) -> dict:
     resume = (out / "checkpoint.pt").exists()
     if resume:
         print(f"  {spec.name}: resuming", flush=True)
-    result = train_agent(
+    result = train_agent(RunSpec(
         lambda: DmControlEnv("reacher", spec.task, spec.seed), cfg,
         ReturnEvaluator(DmControlEnv("reacher", spec.task, 10_000 + spec.seed), spec.eval_episodes), out,
         Schedule(max(spec.checkpoints), tuple(sorted(spec.checkpoints)), spec.save_every),
         seed=spec.seed, seed_env_reset=False, device="cpu", resume=resume, run_config=dataclasses.asdict(spec),
         progress=False, on_evaluation=record,
-    )
+    ))
     final = results(result.wall_time_s)
     write_json(results_path, final)
     return final

@@ -231,7 +231,7 @@ def _time_to_success_ours(budget: int, every: int, threshold: float, seed: int) 
     from arm_mj.env.gym_env import make_env, make_vector_env
     from arm_mj.run.heldout import HeldOutEvaluator
     from arm_mj.run.config import default_agent_config
-    from arm_mj.run.loop import Schedule, train_agent
+    from arm_mj.run.loop import RunSpec, Schedule, train_agent
 
     curve = []
 
@@ -241,10 +241,10 @@ def _time_to_success_ours(budget: int, every: int, threshold: float, seed: int) 
         return summary["success_rate"] >= threshold
 
     with tempfile.TemporaryDirectory() as out:
-        train_agent(lambda: make_vector_env("two_link", "torque", 16), default_agent_config("torque"),
-                    HeldOutEvaluator(make_env("two_link", "torque"), 100, lambda: make_env("two_link", "torque")), out,
-                    Schedule.every(budget, every, 10**9), seed=seed, device="cpu", buffer_capacity=budget,
-                    progress=False, on_evaluation=record)
+        train_agent(RunSpec(lambda: make_vector_env("two_link", "torque", 16), default_agent_config("torque"),
+                            HeldOutEvaluator(make_env("two_link", "torque"), 100, lambda: make_env("two_link", "torque")),
+                            out, Schedule.every(budget, every, 10**9), seed=seed, device="cpu", buffer_capacity=budget,
+                            progress=False, on_evaluation=record))
     return curve
 
 

@@ -112,10 +112,10 @@ def test_a_batch_is_the_plain_one_without_hindsight_and_relabelled_with_it():
 
 
 def test_hindsight_needs_a_relabeller_and_one_step_returns(tmp_path):
-    from arm_mj.run.loop import Schedule, train_agent
+    from arm_mj.run.loop import RunSpec, Schedule, train_agent
 
     with pytest.raises(ValueError, match="her_fraction needs a goal relabeler"):
-        train_agent(lambda: make_env("two_link", "kinematic"), DDPGConfig(her_fraction=0.5), None, tmp_path / "r",
-                    Schedule.every(100, 100, 100), seed=0)
+        train_agent(RunSpec(lambda: make_env("two_link", "kinematic"), DDPGConfig(her_fraction=0.5), None,
+                            tmp_path / "r", Schedule.every(100, 100, 100), seed=0))
     with pytest.raises(ValueError, match="her_fraction needs n_step = 1"):
         DDPGConfig(her_fraction=0.5, n_step=3)

@@ -18,11 +18,14 @@ from arm_mj.run import checkpoint, plots
 from arm_mj.run.config import TrainConfig
 from arm_mj.run.heldout import HeldOutEvaluator
 from arm_mj.run.policy import check_same_model
-from arm_mj.run.loop import RunMismatchError, RunResult, Schedule, train_agent
+from arm_mj.run.loop import RunMismatchError, RunResult, RunSpec, Schedule, train_agent
 
 RESUMABLE_FIELDS = ("out", "total_steps", "device", "threads", "eval_every", "checkpoint_every", "video")
 """TrainConfig fields a resumed run may change (out: the run directory, wherever it now is);
 the others define the run"""
+
+IDENTITY = tuple(f.name for f in dataclasses.fields(TrainConfig) if f.name not in RESUMABLE_FIELDS) + ("model_fingerprint",)
+"""what names a run: a resume refuses a checkpoint or config.json that disagree on any of these"""
 
 
 class VideoEvaluator(HeldOutEvaluator):
@@ -105,14 +108,14 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
     evaluator = (VideoEvaluator(eval_env, cfg.eval_episodes, run_dir / "videos", make_single_env) if cfg.video
                  else HeldOutEvaluator(eval_env, cfg.eval_episodes, make_single_env, goal_set="validation"))
     try:
-        result = train_agent(
+        result = train_agent(RunSpec(
             env_factory, agent_cfg, evaluator, run_dir,
             Schedule.every(cfg.total_steps, cfg.eval_every, cfg.checkpoint_every),
             seed=cfg.seed, device=cfg.device, resume=resume, run_config=dataclasses.asdict(cfg),
-            metadata={"model_path": arm.source, "model_fingerprint": arm.fingerprint()},
+            metadata={"model_path": arm.source, "model_fingerprint": arm.fingerprint()}, identity=IDENTITY,
             buffer_capacity=min(agent_cfg.buffer_size, transitions(cfg)), progress=progress, thread_tuner=tuner,
             relabel=eval_env.unwrapped.task.relabel,
-        )
+        ))
     finally:
         torch.set_num_threads(threads_before)  # as the caller had it, whatever the run chose
     summary = summarize_run(cfg, agent_cfg, result)
