@@ -19,7 +19,7 @@ import sys
 import typing
 from pathlib import Path
 
-from arm_mj.run.cli_support import reports_errors
+from arm_mj.run.cli_support import non_empty, reports_errors
 
 
 def _add_dataclass_options(parser: argparse.ArgumentParser, cls, title: str, skip=()) -> None:
@@ -45,7 +45,7 @@ def _add_dataclass_options(parser: argparse.ArgumentParser, cls, title: str, ski
             # bool | None too (DDPGConfig.bf16): type=bool would read "--bf16 false" as True.
             group.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=help_text)
             continue
-        group.add_argument(flag, type=base, default=None, help=help_text)
+        group.add_argument(flag, type=non_empty if base is str else base, default=None, help=help_text)
 
 
 def _overrides(args: argparse.Namespace, cls) -> dict:
@@ -61,13 +61,25 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="python -m arm_mj.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--resume", metavar="RUN_DIR",
-                        help="continue a run from its last checkpoint; --total-steps extends it, and --device, "
-                             "--eval-every, --checkpoint-every and --video may change")
+    parser.add_argument("--resume", metavar="RUN_DIR", type=non_empty,
+                        help="continue the run in RUN_DIR (or RUN_DIR/checkpoint.pt) from its last checkpoint, in "
+                             "that directory; --total-steps extends it, and --device, --threads, --eval-every, "
+                             "--checkpoint-every and --video may change")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_dataclass_options(parser, TrainConfig, "run")
     _add_dataclass_options(parser, DDPGConfig, "agent (DDPG)")
     return parser
+
+
+def _resumed_directory(resume: str, out: str | None) -> Path:
+    """The run directory `--resume` continues, in place: an --out elsewhere is refused, not ignored."""
+    from arm_mj.run.rundir import RunDirectoryError, run_directory
+
+    run_dir = run_directory(resume)
+    if out is not None and Path(out).absolute() != run_dir.absolute():
+        raise RunDirectoryError(f"--resume continues the run in {run_dir} in place, so --out {out} cannot move it: "
+                                f"leave --out out, or copy {run_dir} to {out} and resume that")
+    return run_dir
 
 
 @reports_errors
@@ -81,11 +93,15 @@ def main(argv=None) -> int:
 
     # Before MuJoCo is imported, which reads MUJOCO_GL once. A run that renders no video
     # opens no GL context, so a MUJOCO_GL it cannot use is no concern of it.
+    run_dir = None
+    if args.resume is not None:
+        run_dir = _resumed_directory(args.resume, run_changes.get("out"))
+        run_changes["out"] = str(run_dir)
     wants_video = run_changes.get("video")
-    if wants_video is None and args.resume is not None:
+    if wants_video is None and run_dir is not None:
         from arm_mj.run import checkpoint  # torch only: MuJoCo stays unimported
 
-        wants_video = checkpoint.run_config(checkpoint.load(args.resume)).get("video", False)
+        wants_video = checkpoint.run_config(checkpoint.load(run_dir), f"the run in {run_dir}").get("video", False)
     if wants_video:
         choose_gl_backend()
     else:
@@ -110,16 +126,16 @@ def main(argv=None) -> int:
         from arm_mj.run.loop import RunMismatchError
         from arm_mj.run.training import resume_config
 
-        run_changes["out"] = str(Path(args.resume) if Path(args.resume).is_dir() else Path(args.resume).parent)
-        train_cfg, agent_cfg = resume_config(args.resume, run_changes)
+        train_cfg, agent_cfg = resume_config(run_dir, run_changes)
         changed = sorted(k for k, v in agent_changes.items() if getattr(agent_cfg, k) != v)
         if changed:
             raise RunMismatchError(f"--resume cannot change the agent ({', '.join(changed)}): "
                                    f"start a new run with a fresh --out instead")
         print(f"resuming {train_cfg.out} to {train_cfg.resolved().total_steps:,} steps")
     from agents.ddpg import precision_name, resolve_device, uses_bf16
-    from arm_mj.run.training import train
+    from arm_mj.run.training import check_device, train
 
+    check_device(train_cfg.device)
     device = resolve_device(train_cfg.device)
     bf16 = uses_bf16(agent_cfg, device)
     # A CPU without bf16 units trains 3-4x slower; say why, since the flags did not ask for it.

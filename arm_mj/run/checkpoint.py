@@ -3,12 +3,11 @@ a clear error for a file that is truncated, corrupt or not ours."""
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from pathlib import Path
 
 import torch
+
+from arm_mj.run.rundir import KEPT, WriteError, write_atomically, write_json  # noqa: F401 (the writers of run files)
 
 FORMAT = "arm_mj-checkpoint-v1"
 
@@ -17,33 +16,22 @@ class CheckpointError(RuntimeError):
     """A checkpoint that cannot be used, with what to do instead."""
 
 
-def write_atomically(path: str | Path, write) -> Path:
-    """Call `write(file)` on a temporary file beside `path`, fsync it and rename it over
-    `path`, so that a kill at any moment leaves either the old file or the new one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def write_json(path: str | Path, data) -> Path:
-    """JSON, written atomically."""
-    text = (json.dumps(data, indent=2) + "\n").encode()
-    return write_atomically(path, lambda f: f.write(text))
-
-
 def save(state: dict, path: str | Path) -> Path:
     """Write a checkpoint atomically."""
-    return write_atomically(path, lambda f: torch.save({"format": FORMAT, **state}, f))
+
+    def write(f):
+        try:
+            torch.save({"format": FORMAT, **state}, f)
+        except RuntimeError as err:
+            # torch's zip writer reports a refused write (a full disk) as RuntimeError, not OSError.
+            raise WriteError(f"cannot write the checkpoint {path} (torch: {_first_line(err)}), most likely a full "
+                          f"disk; {KEPT}") from None
+
+    return write_atomically(path, write)
+
+
+def _first_line(err: BaseException) -> str:
+    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
 
 
 def load(path: str | Path, map_location="cpu") -> dict:
@@ -57,7 +45,7 @@ def load(path: str | Path, map_location="cpu") -> dict:
     except Exception as err:
         raise CheckpointError(
             f"checkpoint {path} is truncated or corrupt and cannot be read ({type(err).__name__}: "
-            f"{str(err).splitlines()[0] if str(err) else ''}). Checkpoints are written atomically, so this "
+            f"{_first_line(err)}). Checkpoints are written atomically, so this "
             f"file was damaged after it was written: restore it or train again."
         ) from err
     if not isinstance(state, dict) or state.get("format") != FORMAT:
@@ -69,6 +57,10 @@ def load(path: str | Path, map_location="cpu") -> dict:
     return state
 
 
-def run_config(state: dict) -> dict:
-    """The run's config stored in a checkpoint (as 'train_config' before 0.2)."""
-    return state["run_config"] if "run_config" in state else state["train_config"]
+def run_config(state: dict, where: str = "the checkpoint") -> dict:
+    """The run's config stored in a checkpoint (older checkpoints call it 'train_config')."""
+    stored = state.get("run_config", state.get("train_config"))
+    if not isinstance(stored, dict):
+        raise CheckpointError(f"{where} holds no run config, so it cannot say what it was trained on: pass a "
+                              f"checkpoint.pt written by python -m arm_mj.train")
+    return stored

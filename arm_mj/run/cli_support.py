@@ -8,8 +8,6 @@ import functools
 import math
 import sys
 
-
-
 _USER_ERRORS = (("arm_mj.env.models", "ModelError"), ("arm_mj.run.checkpoint", "CheckpointError"),
                 ("arm_mj.run.loop", "RunMismatchError"), ("arm_mj.run.rundir", "RunDirectoryError"),
                 ("arm_mj.env.frames", "RenderError"))
@@ -64,6 +62,13 @@ def _number(kind, text: str, test, what: str):
     if isinstance(value, float) and not math.isfinite(value) or not test(value):
         raise argparse.ArgumentTypeError(f"{text} is not {what}")
     return value
+
+
+def non_empty(text: str) -> str:
+    """A value that must not be empty (an unset shell variable gives one)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("is empty (an unset variable?): give a value")
+    return text
 
 
 def positive_int(text: str) -> int:

@@ -70,8 +70,7 @@ class HeldOutEvaluator:
 
     With `make_env` (a factory of more envs like `env`) and a policy that has a
     `batch` method, the episodes run `width` at a time, one batched actor forward
-    per step: a 3-link run spent a quarter of its wall time in evaluations of one
-    episode at a time. Stateless between calls (every evaluation replays the same
+    per step. Stateless between calls (every evaluation replays the same
     seeds), so a resumed run evaluates exactly as an uninterrupted one.
     """
 

@@ -639,10 +639,10 @@ def check_budget(spec: RunSpec, state: dict, num_envs: int) -> None:
 
 def config_changes(a: dict | None, b: dict) -> list[str]:
     """Keys of two agent configs whose values differ once both are as JSON stores them (tuples
-    read back as lists); none when `a` is None (a record written before configs were stored).
+    read back as lists); none when `a` is None (a record that stores no config).
 
-    A DDPGConfig field missing from the stored `a` was added after it was written; it counts as
-    what the learner that wrote it did (DDPGConfig.as_written)."""
+    A DDPGConfig field missing from the stored `a` counts as what the learner that wrote it did
+    (DDPGConfig.as_written)."""
     if a is None:
         return []
     a = DDPGConfig.as_written(a)

@@ -2,12 +2,9 @@
 and the instruction set torch's kernels were dispatched for, and the versions of the libraries
 that compute them.
 
-On one machine the same seed gives the same curve (tested). Another CPU can give another. MKL,
+On one machine the same seed gives the same curve (tested). Another CPU can give another: MKL,
 which torch calls for its fp32 matrix products and for some elementwise math (tanh), picks its
-kernels by the CPU's instruction set: on one AVX-512 CPU, forcing MKL's AVX2 kernels
-(MKL_ENABLE_INSTRUCTIONS=AVX2) changed the actor's weights after five updates, where forcing
-torch's own kernels to AVX2 (ATEN_CPU_CAPABILITY=avx2) did not (benchmarks/RESULTS.md, "0.22.0").
-A run records where it computed, and a resume elsewhere says so.
+kernels by the CPU's instruction set. A run records where it computed, and a resume elsewhere says so.
 """
 from __future__ import annotations
 
@@ -49,7 +46,7 @@ def describe(device: torch.device) -> dict[str, str]:
 
 def differences(trained: dict | None, now: dict) -> list[str]:
     """The fields in which the machine `now` differs from the one a run `trained` on (None: a
-    checkpoint written before runs recorded it, which can say nothing)."""
+    checkpoint that does not record it, which can say nothing)."""
     if not trained:
         return []
     return [k for k in sorted(set(trained) | set(now)) if trained.get(k) != now.get(k)]

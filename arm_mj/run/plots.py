@@ -40,6 +40,18 @@ def read_eval_curve(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
     return (evals["step"], 100 * evals["success_rate"]) if evals else None
 
 
+def _save(fig, path: Path) -> Path:
+    """Write a figure as PNG atomically (a kill leaves the old figure or the new one) and close it."""
+    import matplotlib.pyplot as plt
+
+    from arm_mj.run.rundir import write_atomically
+
+    try:
+        return write_atomically(path, lambda f: fig.savefig(f, format="png", dpi=110))
+    finally:
+        plt.close(fig)
+
+
 def plot_run(run_dir: str | Path) -> list[Path]:
     """Write figure5.png (steps and reward per step, per episode) and eval_success.png."""
     import matplotlib
@@ -63,16 +75,12 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         axes[1].set_xlabel("episode")
         fig.suptitle(f"{run_dir.name}: training episodes (course report, Figure 5)")
         fig.tight_layout()
-        written.append(run_dir / "figure5.png")
-        fig.savefig(written[-1], dpi=110)
-        plt.close(fig)
+        written.append(_save(fig, run_dir / "figure5.png"))
     curve = read_eval_curve(run_dir / "eval.csv")
     if curve is not None:
         fig, ax = plt.subplots(figsize=(7, 3.5))
         ax.plot(*curve, marker="o", color="C2")
         success_panel(ax, f"{run_dir.name}: held-out evaluation, greedy policy")
         fig.tight_layout()
-        written.append(run_dir / "eval_success.png")
-        fig.savefig(written[-1], dpi=110)
-        plt.close(fig)
+        written.append(_save(fig, run_dir / "eval_success.png"))
     return written

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 
 import numpy as np
@@ -32,8 +33,7 @@ class CriticSearchPolicy:
     actions more than it by over `margin`: then that one. An evaluation option, not DDPG's policy.
 
     Where a policy fails with a joint on its stop, the actor's gradient keeps it pressing, yet the
-    critic often values another action far from it more (benchmarks/RESULTS.md, "0.17.0"). The
-    margin keeps a candidate the critic prefers only by its noise from kicking a held finger off
+    critic often values another action far from it more. The margin keeps a candidate the critic prefers only by its noise from kicking a held finger off
     the goal. Each state draws its own candidates from a hash of its observation, so an episode
     is the same whether it runs alone or in a batch, and run again."""
 
@@ -84,11 +84,28 @@ def check_same_model(state: dict, cfg: TrainConfig, where) -> None:
             f"file the run was trained on, or train a new run")
 
 
+def train_config(state: dict, where) -> TrainConfig:
+    """The TrainConfig a checkpoint was trained with; CheckpointError where it holds none, or
+    another program's (a dm_control bridge run's), or one this code cannot read."""
+    stored = checkpoint.run_config(state, str(where))
+    unknown = sorted(set(stored) - {f.name for f in dataclasses.fields(TrainConfig)})
+    if unknown:
+        kind = "a dm_control bridge run (benchmarks.dmc_bridge)" if "task" in stored else "not an arm_mj.train run"
+        raise checkpoint.CheckpointError(
+            f"{where} is {kind}: its run config has fields python -m arm_mj.train does not know "
+            f"({', '.join(unknown)}); pass a run of python -m arm_mj.train")
+    try:
+        return TrainConfig(**stored)
+    except (TypeError, ValueError) as err:
+        raise checkpoint.CheckpointError(f"{where} holds a run config this code cannot use ({err}); pass a run "
+                                         f"of python -m arm_mj.train") from None
+
+
 def load_policy(checkpoint_path, device: str | None = "cpu"):
     """(greedy policy, env, TrainConfig) from a checkpoint: the env is built as the run was evaluated
     (its training starts, with --curled-starts, are not the held-out ones)."""
     state = checkpoint.load(checkpoint_path)
-    cfg = TrainConfig(**checkpoint.run_config(state))
+    cfg = train_config(state, f"checkpoint {checkpoint_path}")
     check_same_model(state, cfg, f"checkpoint {checkpoint_path}")
     env = make_env(cfg.model, cfg.mode, **cfg.env_kwargs())
     if env.observation_space.shape[0] != state["obs_dim"]:

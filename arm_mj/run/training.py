@@ -17,7 +17,7 @@ from arm_mj.env.models import load_arm
 from arm_mj.run import checkpoint, plots
 from arm_mj.run.config import TrainConfig
 from arm_mj.run.heldout import HeldOutEvaluator
-from arm_mj.run.policy import check_same_model
+from arm_mj.run.policy import check_same_model, train_config
 from arm_mj.run.loop import RunMismatchError, RunResult, RunSpec, Schedule, train_agent
 
 RESUMABLE_FIELDS = ("out", "total_steps", "device", "threads", "eval_every", "checkpoint_every", "video")
@@ -52,7 +52,7 @@ def resume_config(run_dir: str | Path, changes: dict) -> tuple[TrainConfig, DDPG
     """The configs of the run in `run_dir`, with `changes` (TrainConfig fields) applied
     where a resumed run may change them; any other change is a RunMismatchError."""
     state = checkpoint.load(run_dir)
-    saved = TrainConfig(**checkpoint.run_config(state))
+    saved = train_config(state, f"the run in {run_dir}")
     check_same_model(state, saved, f"the run in {run_dir}")
     refused = sorted(k for k, v in changes.items() if k not in RESUMABLE_FIELDS and getattr(saved, k) != v)
     if refused:
@@ -61,6 +61,31 @@ def resume_config(run_dir: str | Path, changes: dict) -> tuple[TrainConfig, DDPG
             f"{', '.join(refused)}: start a new run with a fresh --out instead")
     allowed = {k: v for k, v in changes.items() if k in RESUMABLE_FIELDS}
     return dataclasses.replace(saved, **allowed), DDPGConfig.from_dict(state["agent"]["config"])
+
+
+def check_device(device: str | None) -> None:
+    """Refuse a torch device that this machine cannot train on: only cpu and cuda are supported."""
+    import torch
+
+    if device is None:
+        return
+    where = torch.device(device)
+    if where.type not in ("cpu", "cuda"):
+        raise ValueError(f"device {device!r}: arm_mj trains on cpu or cuda, not {where.type}; pass --device cpu "
+                         f"or --device cuda")
+    if where.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r}: torch sees no CUDA device here; pass --device cpu")
+    if where.type == "cuda" and where.index is not None and where.index >= torch.cuda.device_count():
+        raise ValueError(f"device {device!r}: torch sees {torch.cuda.device_count()} CUDA device(s) here; "
+                         f"pass --device cuda")
+
+
+def check_agent_fits_arm(agent_cfg: DDPGConfig, arm) -> None:
+    """Refuse agent options that read the observation as an arm it is not."""
+    if agent_cfg.chain_angles > arm.n_joints:
+        raise ValueError(
+            f"chain_angles {agent_cfg.chain_angles} is more than the {arm.n_joints} links of {arm.name}, so the "
+            f"networks would read the goal as points of the chain; pass --chain-angles {arm.n_joints} (or 0, off)")
 
 
 def _thread_tuner(agent_cfg: DDPGConfig, env) -> ThreadTuner | None:
@@ -90,13 +115,13 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
     run_dir = Path(cfg.out)
     import torch
 
-    if cfg.device is not None and cfg.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device {cfg.device!r}: torch sees no CUDA device here; pass --device cpu")
+    check_device(cfg.device)
+    arm = load_arm(cfg.model, cfg.mode)
+    check_agent_fits_arm(agent_cfg, arm)
     threads_before = torch.get_num_threads()
     tuner = None
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    arm = load_arm(cfg.model, cfg.mode)
     make_single_env = functools.partial(make_env, cfg.model, cfg.mode, **cfg.env_kwargs())
     eval_env = make_single_env()
     if not cfg.threads and resolve_device(cfg.device).type == "cpu":
