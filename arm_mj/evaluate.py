@@ -14,19 +14,21 @@ import json
 import sys
 from pathlib import Path
 
-from arm_mj.run.cli_support import OneLineParser, non_negative_float, non_negative_int, positive_int, reports_errors
+from arm_mj.run.cli_support import (OneLineParser, non_empty, non_negative_float, non_negative_int, positive_int,
+                                    reports_errors)
 
 
 @reports_errors
 def main(argv=None) -> int:
     parser = OneLineParser(prog="python -m arm_mj.evaluate", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoint", required=True, help="checkpoint.pt or its run directory")
+    parser.add_argument("--checkpoint", required=True, type=non_empty, help="checkpoint.pt or its run directory")
     parser.add_argument("--episodes", type=positive_int, default=100, help="held-out goals (default 100)")
     parser.add_argument("--set", dest="goal_set", choices=("test", "validation"), default="test",
                         help="goal set: test, the one figures are reported on (default), or validation, the one "
                              "training evaluates on and hyperparameters are chosen on")
-    parser.add_argument("--out", help="JSON file to write (default: <run dir>/evaluation.json)")
+    parser.add_argument("--out", type=non_empty, help="JSON file to write (default: <run dir>/evaluation.json); "
+                                                     "never one of the run's own files")
     parser.add_argument("--critic-search", type=non_negative_int, default=0, metavar="K",
                         help="act with the greedy action unless the critic values one of K uniform random actions "
                              "more by over --search-margin (arm_mj.run.policy.CriticSearchPolicy); 0: the greedy "
@@ -38,6 +40,9 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else run_dir / "evaluation.json"
     if out.is_dir():
         parser.error(f"--out {out} is a directory: name a .json file")
+    from arm_mj.run.rundir import check_not_run_file
+
+    check_not_run_file(out)
 
     from arm_mj.render.gl import ignore_gl_setting
 

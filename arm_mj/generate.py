@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from arm_mj.run.cli_support import OneLineParser, positive_float, reports_errors
+from arm_mj.run.cli_support import OneLineParser, non_empty, positive_float, reports_errors
 
 
 @reports_errors
@@ -26,7 +26,7 @@ def main(argv=None) -> int:
                         help="number of links (and joints)")
     parser.add_argument("--lengths", type=positive_float, nargs="+", metavar="M",
                         help="each link's length in metres, base to finger (default 0.1 each)")
-    parser.add_argument("--out", required=True, help="the .xml file to write")
+    parser.add_argument("--out", required=True, type=non_empty, help="the .xml file to write")
     args = parser.parse_args(argv)
     out = Path(args.out)
     if out.suffix != ".xml":
@@ -36,6 +36,11 @@ def main(argv=None) -> int:
     if args.lengths is not None and len(args.lengths) != args.links:
         parser.error(f"--links {args.links} needs {args.links} --lengths, got {len(args.lengths)}")
 
+    from arm_mj.render.gl import ignore_gl_setting
+    from arm_mj.run.rundir import check_not_run_file
+
+    check_not_run_file(out)
+    ignore_gl_setting()  # renders nothing: MUJOCO_GL is no concern of it (MuJoCo reads it at import)
     from arm_mj.env.generate import write_arm
     from arm_mj.env.models import load_arm
 

@@ -41,7 +41,8 @@ def _policy_source(spec: str, model: str, mode: str, goal_mode: str):
 
 def _check_arguments(args) -> None:
     """The checks that need no model and no OpenGL: they run before anything is loaded."""
-    from arm_mj.render.recording import check_video_path
+    from arm_mj.render.recording import check_video_fps, check_video_path, check_video_size
+    from arm_mj.run.rundir import check_not_run_file
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
@@ -53,17 +54,21 @@ def _check_arguments(args) -> None:
     if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
         raise ValueError(f"--fps must be a positive number of frames per second, got {args.fps:g}; "
                          "leave it out for real time")
-    if args.out is not None:
-        check_video_path(args.out)
+    out = args.out or "videos/x.mp4"  # the default's directory and kind
+    check_video_path(out)
+    check_not_run_file(out)
+    if args.fps is not None:
+        check_video_fps(out, args.fps)
+    check_video_size(out, args.width * (2 if args.side_by_side else 1), args.height)
 
 
 def main(argv=None) -> int:
-    from arm_mj.run.cli_support import OneLineParser
+    from arm_mj.run.cli_support import OneLineParser, non_empty
 
     parser = OneLineParser(prog="python -m arm_mj.video", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--checkpoint", help="checkpoint.pt or its run directory")
+    source.add_argument("--checkpoint", type=non_empty, help="checkpoint.pt or its run directory")
     source.add_argument("--policy", choices=("random", "zero"), help="a policy that needs no checkpoint")
     parser.add_argument("--model", default="two_link", help="arm for --policy (default two_link)")
     parser.add_argument("--mode", default="kinematic", help="actuator mode for --policy (default kinematic)")
@@ -72,7 +77,8 @@ def main(argv=None) -> int:
                         help="a second checkpoint, or with --policy an actuator mode, rendered beside the first")
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--seed", type=int, default=EVAL_SEED, help="first episode's reset seed (default: the held-out set)")
-    parser.add_argument("--out", default=None, help="output .mp4 or .gif (default: videos/<name>.mp4)")
+    parser.add_argument("--out", type=non_empty, default=None,
+                        help="output .mp4 or .gif (default: videos/<name>.mp4); an .mp4 needs an even width and height")
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--camera", default="top", help="top or perspective")
@@ -83,10 +89,12 @@ def main(argv=None) -> int:
     from arm_mj.render.gl import choose_gl_backend
     from arm_mj.run.cli_support import one_line
 
+    from arm_mj.run.rundir import RunDirectoryError
+
     try:
         _check_arguments(args)
         choose_gl_backend()  # before MuJoCo is imported
-    except (RenderError, ValueError) as err:
+    except (RenderError, ValueError, RunDirectoryError) as err:
         print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
 
@@ -100,14 +108,15 @@ def main(argv=None) -> int:
 
 
 def _user_errors() -> tuple[type[Exception], ...]:
-    """RenderError, ModelError, CheckpointError, ValueError: the errors whose message says what to do.
+    """RenderError, ModelError, CheckpointError, RunDirectoryError, ValueError: the errors whose message says what to do.
 
     An error class is only looked up if its module was imported (it cannot have been raised
     otherwise), so that a --policy video never imports torch just to name CheckpointError."""
     from arm_mj.env.frames import RenderError
 
     errors = [RenderError, ValueError]
-    for module, name in (("arm_mj.env.models", "ModelError"), ("arm_mj.run.checkpoint", "CheckpointError")):
+    for module, name in (("arm_mj.env.models", "ModelError"), ("arm_mj.run.checkpoint", "CheckpointError"),
+                         ("arm_mj.run.rundir", "RunDirectoryError")):
         if module in sys.modules:
             errors.append(getattr(sys.modules[module], name))
     return tuple(errors)
@@ -118,6 +127,7 @@ def _render(args) -> int:
 
     from arm_mj.env.frames import check_frame_settings
     from arm_mj.render.recording import check_video_path, rollout_frames, side_by_side, write_frames
+    from arm_mj.run.rundir import check_not_run_file
 
     first = args.checkpoint or args.policy
     sources = [_policy_source(first, args.model, args.mode, args.goal_mode)]
@@ -129,6 +139,7 @@ def _render(args) -> int:
             sources.append(_policy_source(second, args.model, args.mode, args.goal_mode))
     name = "_vs_".join(label.split(":")[0].replace(" ", "-") for _, _, label in sources)
     out = check_video_path(args.out or f"videos/{name}.mp4")
+    check_not_run_file(out)
     # Every source's model and camera, before the first frame: no rendering is wasted on a size it cannot take.
     for _, env, _ in sources:
         check_frame_settings(env.unwrapped.physics.model.ptr, args.width, args.height, args.camera, framed=True)

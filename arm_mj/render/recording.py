@@ -3,8 +3,10 @@ goal and the hold progress; the goal square turns green while the finger is on i
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
+import struct
 import tempfile
 import uuid
 from pathlib import Path
@@ -115,6 +117,28 @@ def _writable(directory: Path) -> bool:
         return False
 
 
+GIF_MIN_FPS = 100 / 65535
+"""a GIF stores a frame's duration in hundredths of a second, in 16 bits"""
+
+
+def check_video_fps(path: str | Path, fps: float) -> None:
+    """Raise ValueError unless a video at `path` can play at `fps` frames per second."""
+    if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number of frames per second, got {fps}")
+    if Path(path).suffix.lower() == ".gif" and fps < GIF_MIN_FPS:
+        raise ValueError(f"a GIF holds a frame for at most 655.35 s, so its fps must be at least {GIF_MIN_FPS:.5f}, "
+                         f"got {fps:g}: raise --fps, or write an .mp4")
+
+
+def check_video_size(path: str | Path, width: int, height: int) -> None:
+    """Raise ValueError unless frames of width x height pixels can be written to `path`: an .mp4
+    (H.264 in yuv420p, which plays everywhere) needs both even."""
+    if Path(path).suffix.lower() == ".mp4" and (width % 2 or height % 2):
+        even = f"{width + width % 2}x{height + height % 2}"
+        raise ValueError(f"an .mp4 (H.264, yuv420p) needs an even width and height, and the frames would be "
+                         f"{width}x{height}: pass sizes that make them {even}, or write a .gif")
+
+
 def check_mp4_codec() -> str:
     """The ffmpeg executable .mp4 files are written with; ValueError saying how to get one if there is none."""
     fix = "pip install imageio-ffmpeg (it brings ffmpeg), or write a .gif"
@@ -138,8 +162,7 @@ def write_frames(frames: list[np.ndarray], path: str | Path, fps: float) -> Path
     import imageio.v2 as imageio
 
     path = check_video_path(path)
-    if not (fps > 0 and np.isfinite(fps)):
-        raise ValueError(f"fps must be a positive number, got {fps}")
+    check_video_fps(path, fps)
     if not frames:
         raise ValueError(f"no frames to write to {path}: render at least one episode")
     created = path.absolute().parent
@@ -150,11 +173,18 @@ def write_frames(frames: list[np.ndarray], path: str | Path, fps: float) -> Path
     partial = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.partial{path.suffix}")
     try:
         if path.suffix.lower() == ".gif":
-            # imageio's pillow writer takes the frame duration in milliseconds.
-            imageio.mimsave(partial, frames, duration=1000.0 / fps, loop=0)
+            # Encoded in memory, then written at once: a file system that refuses the write raises here,
+            # not again in imageio's finalizer at exit. The pillow writer takes milliseconds per frame.
+            encoded = io.BytesIO()
+            imageio.mimsave(encoded, frames, format="GIF", duration=1000.0 / fps, loop=0)
+            partial.write_bytes(encoded.getvalue())
         else:
             # macro_block_size=1 keeps odd sizes; yuv420p plays everywhere.
             imageio.mimsave(partial, frames, fps=fps, codec="libx264", macro_block_size=1, pixelformat="yuv420p")
+            # imageio does not check how ffmpeg exited: a write it could not finish (a full disk) leaves a
+            # file without its index, which no player opens.
+            if not mp4_complete(partial):
+                raise OSError("ffmpeg could not write the whole video (a full disk?)")
         os.replace(partial, path)
     except BaseException:
         partial.unlink(missing_ok=True)
@@ -162,6 +192,27 @@ def write_frames(frames: list[np.ndarray], path: str | Path, fps: float) -> Path
             shutil.rmtree(created, ignore_errors=True)
         raise
     return path
+
+
+def mp4_complete(path: Path) -> bool:
+    """Whether an MP4 file's top-level boxes fill it exactly and include its index (moov) and data (mdat)."""
+    with open(path, "rb") as f:
+        size, pos, kinds = os.fstat(f.fileno()).st_size, 0, set()
+        while pos < size:
+            f.seek(pos)
+            head = f.read(16)
+            if len(head) < 8:
+                return False
+            length, kind = struct.unpack(">I4s", head[:8])
+            if length == 1 and len(head) == 16:
+                length = struct.unpack(">Q", head[8:])[0]
+            elif length == 0:
+                length = size - pos
+            if length < 8 or pos + length > size:
+                return False
+            kinds.add(kind)
+            pos += length
+    return {b"moov", b"mdat"} <= kinds
 
 
 def write_policy_video(env, policy, path, seed: int, episodes: int = 2, width=320, height=240,

@@ -78,8 +78,8 @@ def check_not_run_file(path: str | Path, flag: str = "--out") -> None:
     """Refuse an output path that is one of a training run's own files."""
     run = run_holding(path)
     if run is not None:
-        raise RunDirectoryError(f"{flag} {path} is one of the files of the run in {run}, which writing it would "
-                                f"destroy: name another file")
+        raise RunDirectoryError(f"{flag} {path} would write over the run in {run} (its checkpoint, logs, plots, tb/ "
+                                f"and videos/ belong to training): name another file")
 
 
 class RunLock:
