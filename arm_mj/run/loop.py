@@ -601,7 +601,7 @@ def _check_config_json(out: Path, state: dict, keys) -> None:
     except (ValueError, KeyError, TypeError):
         raise RunMismatchError(f"{path} is not a run's config (unreadable, or no agent settings): restore it, "
                                f"or remove it to let the resume write it again") from None
-    where = f"{path} and {out}/checkpoint.pt belong to different runs"
+    where = f"{path} belongs to another run than {out}/checkpoint.pt"
     changed = config_changes(agent, state["agent"]["config"])
     if changed:
         raise RunMismatchError(f"{where} (their agent configs differ in {', '.join(changed)}): put the "
