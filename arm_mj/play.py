@@ -17,11 +17,11 @@ import time
 
 
 def main(argv=None) -> int:
-    from arm_mj.run.cli_support import OneLineParser, one_line
+    from arm_mj.run.cli_support import OneLineParser, non_empty, one_line
 
     parser = OneLineParser(prog="python -m arm_mj.play", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoint", required=True, help="checkpoint.pt or its run directory")
+    parser.add_argument("--checkpoint", required=True, type=non_empty, help="checkpoint.pt or its run directory")
     args = parser.parse_args(argv)
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         print("error: no display (DISPLAY is unset), so the interactive viewer cannot open. "

@@ -333,7 +333,8 @@ class RunLogs:
         self.tb.add_scalar("train/episode_length", length, progress.step)
 
     def evaluation(self, step: int, summary: dict, wall_s: float) -> None:
-        self.evals.append({"step": step, **{k: summary.get(k) for k in self.eval_fields}, "wall_time_s": round(wall_s, 1)})
+        self.evals.append({"step": step, **{k: summary.get(k) for k in self.eval_fields},
+                           "wall_time_s": round(wall_s, 1)})
         for name in self.eval_fields:
             if isinstance(summary.get(name), (int, float)):
                 self.tb.add_scalar(f"eval/{name}", summary[name], step)
@@ -397,8 +398,8 @@ def train_agent(spec: RunSpec) -> RunResult:
         try:
             if state is not None:
                 check_budget(spec, state, run.collector.num_envs)
-            checkpoint.write_json(spec.out / "config.json", {"run": spec.run_config or {},
-                                                             "agent": spec.agent.to_dict(), "identity": run_identity(spec)})
+            checkpoint.write_json(spec.out / "config.json", {
+                "run": spec.run_config or {}, "agent": spec.agent.to_dict(), "identity": run_identity(spec)})
             if state is not None:
                 _restore(spec, run, state)
             logs = RunLogs(spec.out, spec.evaluator.fields, run.progress.step if state is not None else None)

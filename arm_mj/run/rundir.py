@@ -33,8 +33,7 @@ RUN_PRODUCTS = ("evaluation.json",)
 
 def run_files(out: Path) -> list[str]:
     """The names of a run's files and folders that `out` holds (a lone lock file is no run)."""
-    found = [name for name in (*RUN_FILES, *RUN_FOLDERS, *RUN_PRODUCTS) if name != LOCK_NAME and (out / name).exists()]
-    return found
+    return [name for name in (*RUN_FILES, *RUN_FOLDERS, *RUN_PRODUCTS) if name != LOCK_NAME and (out / name).exists()]
 
 
 def check_fresh(out: Path) -> None:

@@ -24,7 +24,7 @@ RESUMABLE_FIELDS = ("out", "total_steps", "device", "threads", "eval_every", "ch
 """TrainConfig fields a resumed run may change (out: the run directory, wherever it now is);
 the others define the run"""
 
-IDENTITY = tuple(f.name for f in dataclasses.fields(TrainConfig) if f.name not in RESUMABLE_FIELDS) + ("model_fingerprint",)
+IDENTITY = (*(f.name for f in dataclasses.fields(TrainConfig) if f.name not in RESUMABLE_FIELDS), "model_fingerprint")
 """what names a run: a resume refuses a checkpoint or config.json that disagree on any of these"""
 
 
