@@ -38,6 +38,7 @@ def run_files(out: Path) -> list[str]:
 
 def check_fresh(out: Path) -> None:
     """A new run must not go into a directory holding a run's files: it would replace them."""
+    check_not_in_use(out)
     found = run_files(Path(out))
     if not found:
         return
@@ -81,6 +82,29 @@ def check_not_run_file(path: str | Path, flag: str = "--out") -> None:
                                 f"and videos/ belong to training): name another file")
 
 
+def _take(fd: int, out: Path) -> None:
+    """flock `fd` (the lock file of `out`), or raise RunDirectoryError naming the process that holds it."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+        os.close(fd)
+        raise RunDirectoryError(
+            f"{out} is in use by another training process (pid {holder}); wait for it to finish, "
+            f"or train into a fresh --out") from None
+
+
+def check_not_in_use(out: Path) -> None:
+    """Raise RunDirectoryError while another process holds `out`'s lock; changes nothing."""
+    try:
+        fd = os.open(Path(out) / LOCK_NAME, os.O_RDONLY)
+    except OSError:
+        return
+    _take(fd, out)
+    fcntl.flock(fd, fcntl.LOCK_UN)
+    os.close(fd)
+
+
 class RunLock:
     """Exclusive use of a run directory; a second process gets a RunDirectoryError at once."""
 
@@ -88,14 +112,7 @@ class RunLock:
         out.mkdir(parents=True, exist_ok=True)
         self.path = out / LOCK_NAME
         self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(self._fd, 64, 0).decode(errors="replace").strip() or "unknown"
-            os.close(self._fd)
-            raise RunDirectoryError(
-                f"{out} is in use by another training process (pid {holder}); wait for it to finish, "
-                f"or train into a fresh --out") from None
+        _take(self._fd, out)
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, str(os.getpid()).encode(), 0)
 
