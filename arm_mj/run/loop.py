@@ -359,6 +359,12 @@ class ProgressBar:
                 success=f"{np.mean([s for _, s in recent]):.0%}", ret=f"{np.mean([r for r, _ in recent]):.1f}",
                 eval="-" if last is None else f"{last.get('success_rate', float('nan')):.0%}", refresh=False)
 
+    def update(self, steps: int) -> None:
+        self.bar.update(steps)
+
+    def close(self) -> None:
+        self.bar.close()
+
 
 @dataclasses.dataclass
 class Run:
@@ -477,10 +483,10 @@ def _train_steps(spec: RunSpec, run: Run, logs: RunLogs) -> None:
         if run.collector.between_episodes and progress.step >= next_checkpoint:
             _save(spec, run, logs)
             next_checkpoint = (progress.step // every + 1) * every
-        bar.bar.update(n)
+        bar.update(n)
         if stop:
             break
-    bar.bar.close()
+    bar.close()
 
 
 def _evaluate(spec: RunSpec, run: Run, logs: RunLogs) -> tuple[dict, bool]:
