@@ -1,4 +1,5 @@
-"""DDPG hyperparameters: one dataclass, every field documented right under it."""
+"""The learner's hyperparameters: one dataclass, every field documented right under it. The
+defaults are what the plain command trains every arm and mode with."""
 from __future__ import annotations
 
 import ast
@@ -14,16 +15,17 @@ from typing import Any, Tuple
 @dataclass
 class DDPGConfig:
     gamma: float = 0.9
-    """discount factor; 0.9 keeps gamma^51, the value a 51-step hold gives up by ending the episode, negligible"""
+    """discount factor; at 0.9, gamma^51, what a 51-step hold gives up by ending the episode, is negligible"""
     tau: float = 0.01
     """target smoothing coefficient: target = tau * online + (1 - tau) * target"""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor"""
     critic_lr: float = 1e-3
     """Adam learning rate of the critic"""
-    actor_lr_final: float | None = None
-    """actor learning rate reached after actor_lr_decay_updates (None: no decay)"""
-    actor_lr_decay_updates: int = 0
+    actor_lr_final: float | None = 1e-4
+    """actor learning rate reached after actor_lr_decay_updates (None: no decay); an actor that keeps
+    chasing a critic flat on the goal chatters off it"""
+    actor_lr_decay_updates: int = 3_750
     """updates over which the actor learning rate moves linearly from actor_lr to actor_lr_final"""
     batch_size: int = 4096
     """minibatch size sampled from the replay buffer per update"""
@@ -43,13 +45,13 @@ class DDPGConfig:
     """noise calls over which sigma decays linearly to noise_sigma_final (0 = no decay)"""
     noise_sigma_final: float = 0.05
     """exploration noise std after the decay"""
-    random_eps: float = 0.0
-    """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's random_eps"""
-    random_repeat: float = 0.0
+    random_eps: float = 0.1
+    """chance per exploring step of a uniform random action instead of the noisy policy action, as in HER's
+    random_eps: Gaussian noise around an action saturated against a joint's stop never tries the other side"""
+    random_repeat: float = 2.0
     """exponent mu of the zeta distribution, P(k) ~ k^-mu, of how many steps each uniform exploring action
     is held (temporally-extended epsilon-greedy, Dabney et al., 2021; above 1; 0 = one step, HER's
-    random_eps). On in the plain command of the 4- and 5-link kinematic arms and the 5-link torque arm
-    (ARM_AGENT_DEFAULTS): at 4 links kinematic 91.1 % mean at 600k against 88.8 (RESULTS, "0.20.0")"""
+    random_eps): a way off a stop takes many steps of one push"""
     random_repeat_max: int = 20
     """the most steps a held uniform action lasts"""
     ou_theta: float = 0.15
@@ -70,44 +72,37 @@ class DDPGConfig:
     obs_norm: bool = True
     """standardise observations with running statistics of the sampled batches"""
     bootstrap_terminations: bool = False
-    """bootstrap through terminations as well (the seeds never masked done: a bug, kept for comparison)"""
+    """research switch: bootstrap through terminations as well, as the seeds' code did (a bug, kept to
+    reproduce it)"""
     weight_decay: float = 0.0
     """L2 weight decay of the critic optimiser"""
     grad_clip: float = 0.0
     """max gradient norm for actor and critic (0 = off)"""
-    action_l2: float = 0.0
-    """weight of mean((action / half range)^2) added to the actor loss (0 = off), as in HER's action_l2"""
-    saturation_l2: float = 0.0
+    saturation_l2: float = 1.0
     """weight of mean(relu(|u| - saturation_knee)^2) on the actor's pre-tanh outputs u, added to its loss (0 = off):
     an action saturated far into tanh's tails gets no gradient from the critic (tanh'(11) is 1e-9), so a policy
     that flips between full actions on and off the goal stays there although its critic prefers another action"""
     saturation_knee: float = 4.0
     """pre-tanh magnitude past which saturation_l2 pulls back: at 4, tanh = 0.9993 of the full action and
-    tanh' = 1.3e-3, so full actions stay free; at 2 (0.10.0), 0.96 and 0.07, where the 3-link torque arm scored
-    3 points less (benchmarks/RESULTS.md, "0.11.0")"""
-    search_candidates: int = 0
+    tanh' = 1.3e-3, so full actions stay free"""
+    search_candidates: int = 8
     """uniform random actions the critic scores at each of search_states states of an actor update (0 = off,
     DDPG's actor loss alone): where its best beats the actor's own action by over search_margin, the actor is also
-    pulled towards it by search_weight * |mu(s) - a|^2. An option, not DDPG: the actor's gradient only moves it
-    near its own action, and a joint pressed on its stop needs one far from it (benchmarks/RESULTS.md, "0.17.0")"""
+    pulled towards it by search_weight * |mu(s) - a|^2, since the actor's gradient only moves it near its own
+    action and a joint pressed on its stop needs one far from it"""
     search_states: int = 1024
     """states of each actor update's batch (its first rows, a random sample) that search_candidates scores"""
     search_margin: float = 0.3
     """how much more the critic must value a candidate than the actor's action before the actor is pulled to it"""
     search_weight: float = 1.0
     """weight of the pull towards a preferred candidate, per state of the searched rows"""
-    her_fraction: float = 0.0
+    her_fraction: float = 0.5
     """share of each sampled batch whose goal is replaced by where the finger got to later in the same
     episode, hindsight experience replay's "future" goals (Andrychowicz et al., 2017; 0 = off): the critic
     learns, from every state it visited, which of the places the arm went on to reach are worth what. Needs
     the training loop's goal relabeler (the arm_mj task gives one)"""
     her_horizon: int = 50
     """how many transitions ahead, within the episode, a hindsight goal is drawn from"""
-    chain_angles: int = 0
-    """links of a planar chain whose end points open the observation (the arm's): cos and sin of its joint angles,
-    computed from those points, are appended to the networks' input (agents/features.py; 0 = off, the observation
-    alone). An option, not DDPG: the points give a joint's nearness to its stop only through products of
-    coordinates"""
     bf16: bool | None = None
     """bf16 autocast of the networks' matrix products; weights, optimiser state and TD target stay fp32 (None: on where the device has bf16 matrix units: a CPU with AMX or AVX512-BF16, a CUDA GPU)"""
 
@@ -127,18 +122,22 @@ class DDPGConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "DDPGConfig":
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
+        unknown = sorted(set(d) - known - set(REMOVED))
         if unknown:
             raise ValueError(f"unknown {cls.__name__} keys: {', '.join(unknown)}")
         return cls(**cls.as_written(d))
 
     @classmethod
     def as_written(cls, d: dict[str, Any]) -> dict[str, Any]:
-        """A stored config `d` with each field it lacks as the learner that wrote it had it: a field
-        added later counts as its default, which keeps what the learner did before it existed. The
-        one default changed since its field was added: a config with the saturation penalty on and no
-        saturation_knee was written while the knee was fixed at 2 (0.7.0 to 0.9.x)."""
-        filled = {**cls().to_dict(), **d}
+        """A stored config `d` with each field it lacks as the learner that wrote it had it: off, for
+        the default learner's additions (ADDITIONS), else the default; a penalty stored without its
+        knee was written while the knee was fixed at 2."""
+        d = dict(d)
+        for name, off in REMOVED.items():
+            if name in d and d.pop(name) != off:
+                raise ValueError(f"this config was written with {name}, a research switch the learner no longer "
+                                 f"has; train it again, or load it with the version that wrote it")
+        filled = {**cls().to_dict(), **{k: v for k, v in ADDITIONS.items() if k not in d}, **d}
         if "saturation_knee" not in d and filled["saturation_l2"] > 0:
             filled["saturation_knee"] = 2.0
         return filled
@@ -155,6 +154,16 @@ class DDPGConfig:
             left = f"{f.name} = {getattr(self, f.name)!r}"
             lines.append(f"{left:<32}  # {helps.get(f.name, '')}".rstrip(" #"))
         return "\n".join(lines)
+
+
+REMOVED = {"action_l2": 0.0, "chain_angles": 0}
+"""research switches the learner no longer has, each with its off value: a stored config with them off
+loads as if they never existed"""
+
+ADDITIONS = {"actor_lr_final": None, "actor_lr_decay_updates": 0, "saturation_l2": 0.0, "random_eps": 0.0,
+             "random_repeat": 0.0, "search_candidates": 0, "her_fraction": 0.0}
+"""the default learner's additions to DDPG, each field at its off value: DDPGConfig(**ADDITIONS) is DDPG
+(Lillicrap et al., 2016) with this project's networks, batch and replay ratio, for ablations and unit tests"""
 
 
 @lru_cache(maxsize=None)
@@ -184,10 +193,10 @@ _RANGES = {
 _POSITIVE = ("batch_size", "buffer_size", "updates_per_step", "policy_delay", "n_step", "search_states", "her_horizon",
              "random_repeat_max")
 _NON_NEGATIVE = ("actor_lr", "critic_lr", "learning_starts", "actor_lr_decay_updates", "noise_sigma", "noise_decay_steps",
-                 "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip", "action_l2",
-                 "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight", "chain_angles")
+                 "noise_sigma_final", "ou_theta", "weight_decay", "grad_clip",
+                 "saturation_l2", "saturation_knee", "search_candidates", "search_margin", "search_weight")
 _INTEGERS = ("batch_size", "buffer_size", "learning_starts", "actor_lr_decay_updates", "noise_decay_steps",
-             "policy_delay", "n_step", "search_candidates", "search_states", "chain_angles", "her_horizon",
+             "policy_delay", "n_step", "search_candidates", "search_states", "her_horizon",
              "random_repeat_max")
 
 

@@ -184,10 +184,9 @@ def test_an_unsupported_device_is_one_line_and_changes_nothing(run, capsys, devi
     assert _snapshot(run) == before
 
 
-def test_chain_angles_beyond_the_arm_s_links_are_refused(tmp_path, capsys):
+def test_chain_angles_are_no_option_of_the_learner(tmp_path, capsys):
     out = tmp_path / "chain"
-    _refused(capsys, train.main, ["--chain-angles", 3, "--total-steps", 50, "--out", out, *TINY],
-             "chain_angles 3", "2 links", "--chain-angles 2")
+    _refused(capsys, train.main, ["--chain-angles", 3, "--total-steps", 50, "--out", out, *TINY], "--chain-angles")
     assert not out.exists()
 
 

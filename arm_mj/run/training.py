@@ -80,14 +80,6 @@ def check_device(device: str | None) -> None:
                          f"pass --device cuda")
 
 
-def check_agent_fits_arm(agent_cfg: DDPGConfig, arm) -> None:
-    """Refuse agent options that read the observation as an arm it is not."""
-    if agent_cfg.chain_angles > arm.n_joints:
-        raise ValueError(
-            f"chain_angles {agent_cfg.chain_angles} is more than the {arm.n_joints} links of {arm.name}, so the "
-            f"networks would read the goal as points of the chain; pass --chain-angles {arm.n_joints} (or 0, off)")
-
-
 def _thread_tuner(agent_cfg: DDPGConfig, env) -> ThreadTuner | None:
     """The tuner of a CPU run's thread count, or None where the count would change what is
     learned: the run then stays on one thread, whose curve is the one any one-thread run of the
@@ -117,7 +109,6 @@ def train(cfg: TrainConfig, agent_cfg: DDPGConfig, resume: bool = False, progres
 
     check_device(cfg.device)
     arm = load_arm(cfg.model, cfg.mode)
-    check_agent_fits_arm(agent_cfg, arm)
     threads_before = torch.get_num_threads()
     tuner = None
     if cfg.threads:
