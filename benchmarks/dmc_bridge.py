@@ -38,6 +38,7 @@ from arm_mj.run.cli_support import OneLineParser, non_negative_int, positive_int
 from arm_mj.run.loop import RunMismatchError, RunSpec, Schedule, config_changes, train_agent
 from benchmarks.sweep import (BackendError, add_backend_arguments, check_backend_arguments, check_unique,
                               run_cells_from_args)
+from benchmarks.sweep.cells import set_aside_unstarted
 
 PUBLISHED_500K = {"easy": (964, 12), "hard": (974, 16)}
 
@@ -169,6 +170,7 @@ def run(spec: BridgeRun, directory: str | Path) -> dict:
         write_json(results_path, results(time.perf_counter() - started))
         print(f"  {spec.name} step {step:,}: return {summary['return']:.0f}", flush=True)
 
+    set_aside_unstarted(out)
     resume = (out / "checkpoint.pt").exists()
     if resume:
         print(f"  {spec.name}: resuming", flush=True)

@@ -11,9 +11,9 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 LAYERS = {"env": 0, "render": 1, "run": 2, "cli": 3}
 CLI_MODULES = {"arm_mj.train", "arm_mj.evaluate", "arm_mj.video", "arm_mj.play", "arm_mj.generate"}
-LIBRARY_MODULES = {"arm_mj.reference": "run"}
+LIBRARY_MODULES = {"arm_mj.reference": "run", "arm_mj.benchmark": "run"}
 """library modules at the top of arm_mj, by the layer they belong to: the reference controllers
-drive an env and serve the benchmarks and tests"""
+drive an env and serve the benchmarks and tests; the benchmark's score evaluates any policy"""
 PROBES = "benchmarks.probes"
 
 

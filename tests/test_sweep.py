@@ -199,3 +199,20 @@ def test_the_failure_table_sums_counts_over_seeds_and_lists_each_seed_s_saturate
                "failures_ended_at_joint_limit": 1, "saturated_share_after_reach": 0.0}]
     last = failure_markdown(cells, counts).splitlines()[-1]
     assert last == f"| {cells[0].row} | 1000 | 5 | 484 | 8 | 99 / 0 |"
+
+
+def test_a_cell_killed_before_its_first_checkpoint_is_set_aside_and_started_afresh(tmp_path):
+    from benchmarks.sweep.cells import set_aside_unstarted
+
+    cell = tmp_path / "two_link-torque-s0"
+    cell.mkdir()
+    (cell / "episodes.csv").write_text("episode,step\n1,200\n")
+    set_aside_unstarted(cell)
+    assert not cell.exists()
+    assert (tmp_path / "two_link-torque-s0.unstarted-1" / "episodes.csv").read_text() == "episode,step\n1,200\n"
+    resumable = tmp_path / "three_link-torque-s0"
+    resumable.mkdir()
+    for name in ("checkpoint.pt", "episodes.csv"):
+        (resumable / name).write_text("x")
+    set_aside_unstarted(resumable)  # a checkpoint: the cell resumes from it, in place
+    assert sorted(p.name for p in resumable.iterdir()) == ["checkpoint.pt", "episodes.csv"]

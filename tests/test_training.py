@@ -238,85 +238,18 @@ def test_train_video_flag_writes_a_clip_at_each_evaluation(tmp_path):
     assert iio.imread(clips[0]).shape[1:] == (240, 320, 3)
 
 
-def test_every_mode_decays_the_actor_rate_and_only_the_kinematic_one_adds_uniform_steps():
-    import dataclasses
-
-    from agents import DDPGConfig
+def test_sweep_cells_train_the_plain_command_s_agent():
     from arm_mj.run.config import default_agent_config
-
-    for mode in ("kinematic", "position", "torque"):
-        cfg = default_agent_config(mode)
-        assert (cfg.actor_lr, cfg.actor_lr_final, cfg.actor_lr_decay_updates) == (1e-3, 1e-4, 3_750), mode
-        assert (cfg.saturation_l2, cfg.saturation_knee) == (1.0, 4.0), mode
-    assert default_agent_config("kinematic").random_eps == 0.1
-    assert default_agent_config("kinematic", actor_lr_final=3e-4).actor_lr_final == 3e-4
-    for mode in ("position", "torque"):
-        assert dataclasses.replace(default_agent_config(mode), actor_lr_final=None, actor_lr_decay_updates=0,
-                                   saturation_l2=0.0) == DDPGConfig()
-    assert default_agent_config("torque", actor_lr_final=None).actor_lr_final is None  # the user can switch it off
-
-
-def test_only_the_four_and_five_link_kinematic_and_torque_arms_train_toward_the_critic_s_candidates():
-    import dataclasses
-
-    from arm_mj.run.config import default_agent_config
-
-    for model, mode in (("four_link", "kinematic"), ("four_link", "torque"), ("some/dir/four_link.xml", "torque"),
-                        ("five_link", "kinematic"), ("my/five_link.xml", "kinematic"), ("five_link", "torque")):
-        assert default_agent_config(mode, model).search_candidates == 8, (model, mode)
-    for model, mode in (("four_link", "position"), ("three_link", "torque"), ("two_link", "kinematic"),
-                        ("five_link", "position"), ("six_link", "kinematic"), ("six_link", "torque"),
-                        (None, "torque")):
-        assert default_agent_config(mode, model).search_candidates == 0, (model, mode)
-    assert default_agent_config("torque", "four_link", search_candidates=0).search_candidates == 0  # the user's flag wins
-    # Everything else is the mode's defaults, but for the 4- and 5-link kinematic arms' held uniform actions.
-    for model in ("four_link", "five_link"):
-        assert default_agent_config("kinematic", model).random_repeat == 2.0, model
-        assert default_agent_config("kinematic", model, random_repeat=0.0).random_repeat == 0.0, model
-    assert dataclasses.replace(default_agent_config("kinematic", "four_link"), search_candidates=0, random_repeat=0.0) \
-        == default_agent_config("kinematic")
-    # The 5-link kinematic arm alone explores with OU noise; the user's flag still wins.
-    assert default_agent_config("kinematic", "five_link").noise == "ou"
-    assert default_agent_config("kinematic", "my/five_link.xml").noise == "ou"
-    assert default_agent_config("kinematic", "five_link", noise="gaussian").noise == "gaussian"
-    for model, mode in (("five_link", "torque"), ("five_link", "position"), ("four_link", "kinematic"),
-                        ("six_link", "kinematic"), (None, "kinematic")):
-        assert default_agent_config(mode, model).noise == "gaussian", (model, mode)
-    # ... and alone discounts by 0.95, with the search margin doubled to match its larger returns.
-    five_kinematic = default_agent_config("kinematic", "five_link")
-    assert (five_kinematic.gamma, five_kinematic.search_margin) == (0.95, 0.6)
-    assert default_agent_config("kinematic", "my/five_link.xml").gamma == 0.95
-    assert default_agent_config("kinematic", "five_link", gamma=0.9).gamma == 0.9
-    for model, mode in (("five_link", "torque"), ("five_link", "position"), ("four_link", "kinematic"),
-                        ("six_link", "kinematic"), ("three_link", "kinematic"), (None, "kinematic")):
-        config = default_agent_config(mode, model)
-        assert (config.gamma, config.search_margin) == (0.9, 0.3), (model, mode)
-    assert dataclasses.replace(five_kinematic, search_candidates=0, random_repeat=0.0, noise="gaussian",
-                               gamma=0.9, search_margin=0.3) == default_agent_config("kinematic")
-    for model, mode in (("four_link", "torque"), ("four_link", "position"), ("five_link", "position"),
-                        ("six_link", "torque"), ("six_link", "kinematic"), ("three_link", "kinematic"),
-                        (None, "kinematic")):
-        assert default_agent_config(mode, model).random_repeat == 0.0, (model, mode)
-    assert dataclasses.replace(default_agent_config("torque", "four_link"), search_candidates=0) \
-        == default_agent_config("torque")
-    # The 5-link torque arm takes the 5-link kinematic arm's recipe, uniform exploring steps included,
-    # which no other dynamic arm has; the user's flags still win.
-    five_torque = default_agent_config("torque", "five_link")
-    assert (five_torque.search_candidates, five_torque.random_eps, five_torque.random_repeat) == (8, 0.1, 2.0)
-    assert default_agent_config("torque").random_eps == 0.0
-    assert default_agent_config("torque", "five_link", random_eps=0.0, random_repeat=0.0).random_eps == 0.0
-    assert dataclasses.replace(five_torque, search_candidates=0, random_eps=0.0, random_repeat=0.0) \
-        == default_agent_config("torque")
     from benchmarks.sweep import Cell
 
-    assert Cell("four_link", "torque", 0).agent_config() == default_agent_config("torque", "four_link")  # n_links' cells
+    assert Cell("four_link", "torque", 0).agent_config() == default_agent_config()
+    assert Cell("four_link", "torque", 0, agent=(("gamma", 0.8),)).agent_config() == default_agent_config(gamma=0.8)
 
 
-@pytest.mark.parametrize("model, extra, expected", [("four_link", (), 8), ("four_link", ("--search-candidates", "0"), 0),
-                                                    ("two_link", (), 0)])
-def test_train_cli_applies_the_arm_s_default_under_the_user_s_flag(tmp_path, model, extra, expected):
+@pytest.mark.parametrize("extra, expected", [((), 8), (("--search-candidates", "0"), 0)])
+def test_train_cli_applies_the_default_under_the_user_s_flag(tmp_path, extra, expected):
     out = tmp_path / "run"
-    result = _train(["--model", model, "--mode", "torque", "--total-steps", "50", "--eval-every", "50",
+    result = _train(["--model", "three_link", "--mode", "torque", "--total-steps", "50", "--eval-every", "50",
                      "--out", str(out), *TINY, *extra], timeout=300)
     assert result.returncode == 0, result.stderr
     assert json.loads((out / "config.json").read_text())["agent"]["search_candidates"] == expected
@@ -341,34 +274,17 @@ def test_the_seed_faithful_row_keeps_the_learning_rates_of_the_seeds():
     faithful_cfg = faithful.agent_config()
     assert faithful_cfg.actor_lr == faithful_cfg.critic_lr == 1e-3
     assert faithful_cfg.actor_lr_final is None and faithful_cfg.random_eps == 0.0
-    assert ours.agent_config() == default_agent_config("kinematic")
+    assert ours.agent_config() == default_agent_config()
 
 
 def test_the_default_evaluation_interval_is_a_tenth_of_the_budget_but_not_below_the_floor():
     from arm_mj.run.config import MIN_EVAL_EVERY, TrainConfig
 
-    assert TrainConfig(model="two_link", mode="kinematic").resolved().eval_every == 6_000  # 60k budget: a tenth
-    assert TrainConfig(model="three_link", mode="torque").resolved().eval_every == 15_000  # 150k: a tenth
+    assert TrainConfig(model="three_link", mode="kinematic").resolved().eval_every == 10_000  # 100k budget: a tenth
+    assert TrainConfig(model="four_link", mode="torque").resolved().eval_every == 15_000  # 150k: a tenth
     assert TrainConfig(model="two_link", mode="torque", total_steps=40_000).resolved().eval_every == 5_000  # the floor
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000).resolved().eval_every == MIN_EVAL_EVERY
     assert TrainConfig(model="two_link", mode="torque", total_steps=3_000, eval_every=300).resolved().eval_every == 300
-
-
-def test_generated_arms_train_200k_steps_per_link_beyond_the_first_kinematic_and_torque_100k_position():
-    from arm_mj.run.config import TrainConfig
-
-    budgets = {  # kinematic, position, torque
-        "four_link": (600_000, 300_000, 600_000),
-        "five_link": (1_200_000, 400_000, 800_000),  # kinematic: its own, 300k per link
-        "six_link": (1_000_000, 500_000, 1_000_000),
-        "seven_link": (1_200_000, 600_000, 1_200_000),
-        "eight_link": (1_400_000, 700_000, 1_400_000),
-    }
-    for name, steps in budgets.items():
-        for mode, wanted in zip(("kinematic", "position", "torque"), steps):
-            resolved = TrainConfig(model=name, mode=mode).resolved()
-            assert (resolved.total_steps, resolved.eval_every) == (wanted, wanted // 10), (name, mode)
-    assert TrainConfig(model="three_link", mode="torque").resolved().total_steps == 150_000  # hand-made: its own
 
 
 def test_the_ablation_rows_add_one_fix_each_and_all_fixes_together_are_our_defaults():
@@ -389,7 +305,7 @@ def test_the_ablation_rows_add_one_fix_each_and_all_fixes_together_are_our_defau
         everything = _with_fix(everything, fields)
     from agents import DDPGConfig
 
-    assert DDPGConfig(**dict(everything)) == default_agent_config("kinematic")
+    assert DDPGConfig(**dict(everything)) == default_agent_config()
 
 
 def test_quick_mode_lets_the_seed_faithful_row_and_its_ablation_rows_learn_within_the_budget():
@@ -397,7 +313,7 @@ def test_quick_mode_lets_the_seed_faithful_row_and_its_ablation_rows_learn_withi
 
     cells = cells_for(["two_link"], ["kinematic"], seeds=1, quick=True, tutorial_row=True, ablation=True)
     faithful = [c for c in cells if c.label.startswith("tutorial-faithful")]
-    assert len(faithful) == 8  # the row and its seven ablation rows
+    assert len(faithful) == 10  # the row and its nine ablation rows
     for cell in faithful:
         cfg = cell.agent_config()
         assert cfg.learning_starts == 1000 < cell.total_steps and cfg.buffer_size == 1000, cell.label

@@ -99,6 +99,20 @@ def finished_summary(cell: Cell, directory: str | Path) -> dict | None:
     return summary
 
 
+def set_aside_unstarted(out: Path) -> None:
+    """A cell directory holding run files but no checkpoint (killed before its first one) has nothing
+    to resume: it is renamed to OUT.unstarted-N, kept, and the cell starts afresh."""
+    from arm_mj.run.rundir import run_files
+
+    out = Path(out)
+    if not out.is_dir() or (out / "checkpoint.pt").exists() or not run_files(out):
+        return
+    n = 1
+    while out.with_name(f"{out.name}.unstarted-{n}").exists():
+        n += 1
+    out.rename(out.with_name(f"{out.name}.unstarted-{n}"))
+
+
 def train_cell(args) -> dict:
     cell, directory = args
     import torch
@@ -115,6 +129,7 @@ def train_cell(args) -> dict:
     extra = {name: getattr(cell, name) for name in ("num_envs", "checkpoint_every") if getattr(cell, name) is not None}
     cfg = TrainConfig(model=cell.model, mode=cell.mode, goal_mode=cell.goal_mode, seed=cell.seed,
                       total_steps=cell.total_steps, out=str(out), eval_episodes=cell.eval_episodes, **extra)
+    set_aside_unstarted(out)
     return train(cfg, cell.agent_config(), resume=(out / "checkpoint.pt").exists(), progress=False)
 
 
