@@ -13,7 +13,7 @@ from benchmarks.dmc_bridge import (  # noqa: E402
     table)
 
 TINY = (("actor_hidden", (16,)), ("critic_hidden", (16,)), ("batch_size", 16), ("learning_starts", 200),
-        ("buffer_size", 5000))
+        ("buffer_size", 5000), ("her_fraction", 0.0))  # the suite has no goal to relabel
 
 
 def test_adapter_is_a_gymnasium_env_with_the_suite_time_limit():
@@ -99,11 +99,11 @@ def test_a_run_dir_refuses_another_learner(tmp_path):
 def test_gamma_option_changes_one_field_and_the_default_directory():
     bridge = dict(BRIDGE_AGENT)
     assert (bridge["gamma"], bridge["n_step"], bridge["batch_size"], bridge["updates_per_step"],
-            bridge["saturation_l2"]) == (0.99, 3, 512, 0.5, 1.0)
+            bridge["her_fraction"]) == (0.99, 3, 512, 0.5, 0.0)
     specs, out = specs_from_args(build_parser().parse_args(["--gamma", "0.9", "--tasks", "easy", "--seeds", "2"]))
     assert [s.name for s in specs] == ["reacher-easy-s0", "reacher-easy-s1"]
     assert {s.agent for s in specs} == {(("gamma", 0.9), ("n_step", 3), ("batch_size", 512), ("updates_per_step", 0.5),
-                                         ("saturation_l2", 1.0))}
+                                         ("her_fraction", 0.0))}
     assert out.as_posix() == "runs/dmc_bridge_gamma0.9"
     specs, out = specs_from_args(build_parser().parse_args([]))
     assert {s.agent for s in specs} == {BRIDGE_AGENT} and len(specs) == 6 and out.as_posix() == "runs/dmc_bridge"

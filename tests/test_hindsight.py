@@ -91,7 +91,7 @@ def test_a_batch_is_the_plain_one_without_hindsight_and_relabelled_with_it():
             buffer.add(*row)
         return buffer
 
-    cfg = DDPGConfig(batch_size=256)
+    cfg = DDPGConfig(batch_size=256, her_fraction=0.0)
     plain = filled(3).sample(256)
     same = sample_batch(filled(3), cfg, relabel=None)
     for a, b in zip(plain, same):

@@ -113,12 +113,12 @@ def test_table_only_tabulates_finished_cells_and_names_the_rest(tmp_path, capsys
     out = tmp_path / "sweep"
     for name, success in (("two_link-kinematic-s0", 1.0), ("two_link-kinematic-s1", 0.9)):
         (out / name).mkdir(parents=True)
-        (out / name / "summary.json").write_text(json.dumps(_summary(success, 800, steps=60_000)))
+        (out / name / "summary.json").write_text(json.dumps(_summary(success, 800, steps=50_000)))
     args = ["--models", "two_link", "--modes", "kinematic", "--seeds", "3", "--no-tutorial-row", "--out", str(out)]
     assert main([*args, "--table-only"]) == 0
     printed = capsys.readouterr().out
     assert "1 of 3 cells not finished, left out: two_link-kinematic-s2" in printed
-    assert "| two_link kinematic | 2 | 60,000 | 95% [90, 100] |" in (out / "table.md").read_text()
+    assert "| two_link kinematic | 2 | 50,000 | 95% [90, 100] |" in (out / "table.md").read_text()
     assert not (out / "two_link-kinematic-s2").exists()  # nothing was trained
     assert main(["--models", "three_link", "--modes", "torque", "--out", str(out), "--table-only"]) == 1
 
@@ -132,10 +132,10 @@ def test_a_finished_cell_trained_under_other_agent_settings_is_refused_not_tabul
     cell = Cell("two_link", "torque", 0)
     run = out / cell.name
     run.mkdir(parents=True)
-    (run / "summary.json").write_text(json.dumps(_summary(1.0, 800, steps=60_000)))
+    (run / "summary.json").write_text(json.dumps(_summary(1.0, 800, steps=50_000)))
     agent = cell.agent_config().to_dict()
     (run / "config.json").write_text(json.dumps({"run": {}, "agent": agent}))
-    assert finished_summary(cell, out)["total_steps"] == 60_000  # the same settings and budget: read back
+    assert finished_summary(cell, out)["total_steps"] == 50_000  # the same settings and budget: read back
     # A cell trained when the torque mode's actor rate did not decay.
     (run / "config.json").write_text(json.dumps({"run": {}, "agent": {**agent, "actor_lr_final": None}}))
     with pytest.raises(RunMismatchError, match=r"actor_lr_final None \(wanted 0\.0001\)"):
