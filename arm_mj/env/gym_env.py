@@ -10,7 +10,8 @@ from gymnasium import spaces
 
 from arm_mj.env.dm_environment import build
 from arm_mj.env.models import load_arm
-from arm_mj.env.registration import GENERIC_ID, check_id_arm, default_time_limit
+from arm_mj.env import reach_math
+from arm_mj.env.registration import GENERIC_ID, check_id_arm, check_observation, default_time_limit
 from arm_mj.env.step import advance
 from arm_mj.env.task import CONTROL_DT, ReachOptions, check_seed
 
@@ -43,6 +44,23 @@ class ArmReachEnv(gym.Env):
     | 2n .. 4n-1 | goal minus each of those points | m / 2R |
     | 4n | 1 while the finger is on the goal, else 0 | - |
     | 4n+1 .. 5n | joint velocities, saturated at +-20 (when `velocities`) | rad/s |
+
+    `observation="goal"` gives the goal-conditioned observation of hindsight replay
+    (Gymnasium-Robotics' layout), a `Dict` of three `Box(float64)`:
+
+    | key | value | unit |
+    |---|---|---|
+    | observation | the flat observation's points and velocities (indices 0 .. 2n-1 and 4n+1 .., the same values) | m / R, rad/s |
+    | achieved_goal | the finger's x, y in the world frame | m |
+    | desired_goal | the goal's x, y in the world frame (the sensed goal the reward is of) | m |
+
+    The goal terms (goal minus each point, the on-goal flag) depend on the goal and are left
+    out; `info["on_goal"]` still says whether the finger is on the goal. The world frame is
+    the base's for the bundled arms, whose base is at the origin. `compute_reward(achieved_goal,
+    desired_goal, info)` gives the reward of any goals, one pair or arrays with leading batch
+    dimensions (`info` is not read): exactly the env's own reward for its own goals (a batch of
+    the tolerance reward within an ulp: numpy's vectorised exp). The hold
+    rule, termination and truncation are those of the env's own goal.
 
     ## Rewards
 
@@ -86,6 +104,7 @@ class ArmReachEnv(gym.Env):
     | curled_starts | 0.0 | share of episodes that start curled, every limited joint bent one way (a training option) |
     | control_dt | 0.1 | seconds per action |
     | physics_dt | None | MuJoCo timestep in the dynamic modes (None: the model's, 5 ms) |
+    | observation | "flat" | flat (the vector above) or goal (the Dict above) |
     | render_mode | None | "rgb_array" or None |
     | id_joints | None | set by a bundled id's registration: the joint count its time limit is for |
     | width, height, camera | 320, 240, "top" | frames of `render()`; "top" and "perspective" are framed from the reach, other names are the model's cameras |
@@ -102,6 +121,7 @@ class ArmReachEnv(gym.Env):
         model: str = "two_link",
         mode: str = "torque",
         *,
+        observation: str = "flat",
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
@@ -116,8 +136,18 @@ class ArmReachEnv(gym.Env):
         check_id_arm(id_joints, self.task.n, model, mode)
         control_dt = options.control_dt
         self.n_sub_steps = control.compute_n_steps(control_dt, self.physics.timestep())
+        check_observation(observation)
         low, high = self.task.observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
+        self.goal_observation = observation == "goal"
+        if self.goal_observation:
+            n = self.task.n
+            self._kept = np.r_[0 : 2 * n, 4 * n + 1 : self.task.obs_size]
+            """the flat observation's indices that do not depend on the goal: points and velocities"""
+            self._finger, self._goal = reach_math.sensed_columns(n)
+            self.observation_space = spaces.Dict({
+                "observation": spaces.Box(low[self._kept], high[self._kept], dtype=np.float64),
+                "achieved_goal": self._goal_box(), "desired_goal": self._goal_box()})
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.task.n,), dtype=np.float32)
         self.metadata = {**self.metadata, "render_fps": 1.0 / control_dt}
         if render_mode is not None:
@@ -140,12 +170,49 @@ class ArmReachEnv(gym.Env):
                 self.physics.set_joint_angles(options["joint_angles"])
             if "goal" in options:
                 self.physics.set_target(options["goal"])
-        return self.task.observation_and_info(self.physics)
+        return self._observe()
 
     def step(self, action):
         outcome = advance(self.physics, self.task, action, self.n_sub_steps)
-        observation, info = self.task.observation_and_info(self.physics)
+        observation, info = self._observe()
         return observation, outcome.reward, outcome.terminated, outcome.truncated, info
+
+    def _observe(self):
+        observation, info = self.task.observation_and_info(self.physics)
+        if not self.goal_observation:
+            return observation, info
+        sensed = self.physics.sensed_positions
+        return {"observation": observation[self._kept],
+                "achieved_goal": sensed[self._finger : self._finger + 2].copy(),
+                "desired_goal": sensed[self._goal : self._goal + 2].copy()}, info
+
+    def _goal_box(self) -> spaces.Box:
+        """xy within the reach of the base, world frame, widened by a micrometre for the sensors' rounding."""
+        reach = self.task.reach + 1e-6
+        return spaces.Box(self.physics.base - reach, self.physics.base + reach, dtype=np.float64)
+
+    def compute_reward(self, achieved_goal, desired_goal, info=None):
+        """The reward of a step whose finger is at `achieved_goal` and goal at `desired_goal` (x, y, m,
+        world frame; (2,) or (..., 2)): a float for one pair, else an array of the leading shape.
+        The env's own reward for the goals its observation gives (exactly, but for a batch of the tolerance
+        reward, within an ulp); `info` is not read."""
+        achieved = np.asarray(achieved_goal, dtype=np.float64)
+        desired = np.asarray(desired_goal, dtype=np.float64)
+        if achieved.shape[-1:] != (2,) or desired.shape[-1:] != (2,):
+            raise ValueError(f"achieved_goal and desired_goal must be (x, y) pairs, shape (..., 2), got "
+                             f"{achieved.shape} and {desired.shape}")
+        gap = desired - achieved
+        if gap.ndim == 1:
+            dx, dy = float(gap[0]), float(gap[1])  # as the env's own step: Python floats, math.hypot
+            distance = reach_math.distance(dx, dy)
+        else:
+            dx, dy = gap[..., 0], gap[..., 1]
+            distance = reach_math.distance(dx.ravel(), dy.ravel()).reshape(dx.shape)
+        task = self.task
+        on_goal = reach_math.inside_goal(dx, dy, task.half_size)
+        reward = reach_math.total_reward(reach_math.reward_terms(distance, on_goal, task.reward_type,
+                                                                 task.half_size, task.reach))
+        return float(reward) if gap.ndim == 1 else np.asarray(reward, dtype=np.float64)
 
     def render(self):
         if self.render_mode is None:

@@ -14,6 +14,16 @@ LINKS = {model: n for n, model in enumerate(ARMS.values(), start=2)}
 MODE_NAMES = {"Kinematic": "kinematic", "Position": "position", "Torque": "torque"}
 
 
+OBSERVATIONS = ("flat", "goal")
+"""the single env's observations: the flat vector, or the goal-conditioned Dict of hindsight replay"""
+
+
+def check_observation(observation) -> None:
+    """A ValueError naming the choices unless `observation` is one of OBSERVATIONS."""
+    if not isinstance(observation, str) or observation not in OBSERVATIONS:
+        raise ValueError(f"unknown observation {observation!r}: choose one of {', '.join(map(repr, OBSERVATIONS))}")
+
+
 def default_time_limit(n_joints: int) -> int:
     """The tutorial's episode length: 200 steps for 2 links, 300 for 3 (100 per link)."""
     return 100 * n_joints

@@ -31,7 +31,7 @@ from arm_mj.env import reach_math
 from arm_mj.env.dm_environment import build
 from arm_mj.env.models import FINGER_SITE, SENSOR_PREFIX, TARGET_BODY
 from arm_mj.env.physics import DivergenceWarning, advance_setpoints, integrate_rates
-from arm_mj.env.registration import check_id_arm, default_time_limit
+from arm_mj.env.registration import check_id_arm, check_observation, default_time_limit
 from arm_mj.env.task import CONTROL_DT, ReachOptions, check_seed
 
 _STAGE_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
@@ -98,7 +98,9 @@ class ArmReachVectorEnv(VectorEnv):
     arguments: model, mode, goal_mode, goal, goal_speed, hold_steps, reward,
     velocities, goal_size, curled_starts, control_dt, physics_dt (`ReachOptions`), and
     id_joints (a bundled id's joint count). `render_mode` must be None: the
-    vector env does not render (use the single env for frames).
+    vector env does not render (use the single env for frames). `observation`
+    must be "flat": a Dict batch of the goal observation comes from
+    `gym.make_vec(id, num_envs=N, observation="goal", vectorization_mode="sync")`.
 
     ## Version History
 
@@ -120,8 +122,15 @@ class ArmReachVectorEnv(VectorEnv):
         height: int = 240,
         camera: str = "top",
         id_joints: int | None = None,
+        observation: str = "flat",
         **options,
     ):
+        check_observation(observation)
+        if observation != "flat":
+            raise ValueError(
+                f"observation={observation!r} is a single env's: the vector env gives the flat observation only; "
+                f"for a batch of Dict observations pass vectorization_mode='sync' to gym.make_vec"
+            )
         if render_mode is not None:
             raise ValueError(
                 f"render_mode '{render_mode}' is not supported by the vector env: it does not render; "
