@@ -86,16 +86,39 @@ def _make(env_id_or_env, **kwargs):
     return None, (spec.id if spec is not None else "arm_mj/Arm-v0")
 
 
+def make_record(summary: dict, env_id: str, goal_set: str, results=None, **setting) -> dict:
+    """The score record of a goal set's `summary` (`arm_mj.run.heldout.summarize`): its format, the env
+    id, the package version, the goal set and its reset seeds, then `setting` (model, mode, goal mode,
+    how the policy acted) and the summary; with `results`, each episode under `episodes_detail`."""
+    import arm_mj
+    from arm_mj.run.heldout import goal_set_seed
+
+    first = goal_set_seed(goal_set)
+    record = {"format": RECORD_FORMAT, "env_id": env_id, "arm_mj_version": arm_mj.__version__,
+              "goal_set": goal_set, "first_seed": first, "seeds": [first, first + summary["episodes"] - 1],
+              **setting, **summary}
+    if results is not None:
+        record["episodes_detail"] = [r.__dict__ for r in results]
+    return record
+
+
+def _setting(env) -> dict:
+    """The model, mode and goal mode of an arm_mj env, as a record names them."""
+    task, spec = env.unwrapped.task, getattr(env, "spec", None)
+    model = spec.kwargs.get("model", task.arm.name) if spec is not None else task.arm.name
+    return {"model": str(model), "mode": task.arm.mode, "goal_mode": task.goal_mode}
+
+
 def score(policy: Callable, env_id_or_env, goal_set: str = "test", episodes: int = 500,
-          batched: bool = False, **env_kwargs) -> dict:
+          batched: bool = False, details: bool = False, **env_kwargs) -> dict:
     """The benchmark's record of `policy` on the env: success rate (the hold rule met within the time
-    limit), steps to success, final distance, the ways it failed, the goal set, the env id and the
-    package version, the episodes and their reset seeds.
+    limit), steps to success, final distance, the ways it failed, the goal set, the env id, its arm,
+    mode and goal mode, the package version, the episodes and their reset seeds; with `details`, each
+    episode too (`episodes_detail`, as `arm_mj.evaluate --out` writes it).
 
     `policy` maps one observation to one action, or with `batched` an (n, obs_dim) array to (n, act_dim).
     `env_id_or_env` is an arm_mj Gymnasium id (made with `env_kwargs`) or an env made from one.
     Episode i is reset(seed=first_seed + i) of the goal set, the same for every policy."""
-    import arm_mj
     from arm_mj.run.heldout import MAX_EPISODES, evaluate, evaluate_batched, goal_set_seed
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= MAX_EPISODES:
@@ -110,18 +133,18 @@ def score(policy: Callable, env_id_or_env, goal_set: str = "test", episodes: int
     checked = _CheckedPolicy(policy, env.action_space.shape, batched)
     envs = [env]
     try:
+        setting = _setting(env)
         if batched:
             if factory is None:
                 raise ValueError("a batched policy needs an env id, so that the benchmark can make its envs")
             envs += [factory() for _ in range(min(BATCH_WIDTH, episodes) - 1)]
-            summary, _ = evaluate_batched(envs, checked, episodes, first)
+            summary, results = evaluate_batched(envs, checked, episodes, first)
         else:
-            summary, _ = evaluate(env, checked, episodes, first)
+            summary, results = evaluate(env, checked, episodes, first)
     finally:
         for e in envs[1:] if factory is None else envs:
             e.close()
-    return {"format": RECORD_FORMAT, "env_id": env_id, "arm_mj_version": arm_mj.__version__,
-            "goal_set": goal_set, "first_seed": first, "seeds": [first, first + episodes - 1], **summary}
+    return make_record(summary, env_id, goal_set, results if details else None, **setting)
 
 
 def read_record(record: dict, source: str = "the record") -> dict:

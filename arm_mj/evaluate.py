@@ -1,15 +1,22 @@
-"""Evaluate a trained checkpoint on the held-out goals.
+"""Score a trained checkpoint, or any policy, on the held-out goals.
 
     python -m arm_mj.evaluate --checkpoint runs/two_link-kinematic-random-s0 [--episodes 100] [--out eval.json]
     python -m arm_mj.evaluate --checkpoint RUN --set validation   # the goals hyperparameters are chosen on
     python -m arm_mj.evaluate --checkpoint RUN --critic-search 64   # the greedy action, or a better one the critic finds
+    python -m arm_mj.evaluate --policy my_package.policies:act --env arm_mj/ThreeLinkTorque-v0 [--batched]
+    python -m arm_mj.evaluate --policy path/to/policy.py:act --env arm_mj/TwoLinkKinematic-v0 --out eval.json
 
-Success is the hold rule met before the time limit. Prints and writes JSON.
+Success is the hold rule met before the time limit. A --policy is any callable from one flat
+observation to one action (with --batched, from (n, obs_dim) to (n, act_dim)), scored as
+`arm_mj.benchmark.score` scores it. Both print the same record and write it with each episode as
+JSON (a --policy's only with --out).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -17,18 +24,69 @@ from pathlib import Path
 from arm_mj.run.cli_support import (OneLineParser, non_empty, non_negative_float, non_negative_int, positive_int,
                                     reports_errors)
 
+EXAMPLE = "e.g. my_package.policies:act or path/to/policy.py:act"
+
+
+def load_callable(text: str):
+    """The callable that 'module:name' (a module path, or a .py file, then a name in it, dotted for an
+    attribute of one) names; a ValueError saying what is wrong and the fix."""
+    module_name, _, name = text.rpartition(":")
+    if not module_name or not name:
+        raise ValueError(f"--policy {text!r} is not module:function; name a module and a callable in it, {EXAMPLE}")
+    try:
+        if module_name.endswith(".py"):
+            path = Path(module_name)
+            if not path.is_file():
+                raise ValueError(f"--policy names the file {path}, which does not exist; pass the path to a .py file "
+                                 f"or an importable module, {EXAMPLE}")
+            spec = importlib.util.spec_from_file_location(path.stem, path)
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name is not None and (module_name == err.name or module_name.startswith(err.name + ".")):
+            raise ValueError(f"cannot import {module_name!r}: no such module; run from its folder, put the folder on "
+                             f"PYTHONPATH, or pass the path to its .py file") from None
+        raise ValueError(f"importing {module_name!r} failed (ModuleNotFoundError: {err}); install what it "
+                         f"imports") from None
+    except ValueError:
+        raise
+    except Exception as err:  # the user's module: say what it raised on import
+        raise ValueError(f"importing {module_name!r} failed ({type(err).__name__}: {err}); fix the module so that "
+                         f"it imports") from None
+    found = module
+    for part in name.split("."):
+        if not hasattr(found, part):
+            defined = sorted(k for k, v in vars(module).items() if callable(v) and not k.startswith("_")
+                             and getattr(v, "__module__", None) == module.__name__)[:8]
+            raise ValueError(f"{module_name!r} has no {name!r}; name a callable it defines"
+                             + (f" ({', '.join(defined)})" if defined else ""))
+        found = getattr(found, part)
+    if not callable(found):
+        raise ValueError(f"--policy {text} is a {type(found).__name__}, not a callable; name a function from "
+                         f"observation to action")
+    return found
+
 
 @reports_errors
 def main(argv=None) -> int:
     parser = OneLineParser(prog="python -m arm_mj.evaluate", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoint", required=True, type=non_empty, help="checkpoint.pt or its run directory")
+    scored = parser.add_mutually_exclusive_group(required=True)
+    scored.add_argument("--checkpoint", type=non_empty, help="checkpoint.pt or its run directory")
+    scored.add_argument("--policy", type=non_empty, metavar="MODULE:FUNCTION",
+                        help=f"any callable from observation to action, {EXAMPLE} (needs --env)")
+    parser.add_argument("--env", type=non_empty, metavar="ID",
+                        help="the arm_mj id a --policy is scored on, e.g. arm_mj/ThreeLinkTorque-v0")
+    parser.add_argument("--batched", action="store_true",
+                        help="the --policy maps a batch of observations (n, obs_dim) to actions (n, act_dim)")
     parser.add_argument("--episodes", type=positive_int, default=100, help="held-out goals (default 100)")
     parser.add_argument("--set", dest="goal_set", choices=("test", "validation"), default="test",
                         help="goal set: test, the one figures are reported on (default), or validation, the one "
                              "training evaluates on and hyperparameters are chosen on")
-    parser.add_argument("--out", type=non_empty, help="JSON file to write (default: <run dir>/evaluation.json); "
-                                                     "never one of the run's own files")
+    parser.add_argument("--out", type=non_empty, help="JSON file to write (default: a checkpoint's <run dir>/"
+                                                     "evaluation.json, a policy's none); never one of a run's own files")
     parser.add_argument("--critic-search", type=non_negative_int, default=0, metavar="K",
                         help="act with the greedy action unless the critic values one of K uniform random actions "
                              "more by over --search-margin (arm_mj.run.policy.CriticSearchPolicy); 0: the greedy "
@@ -36,19 +94,65 @@ def main(argv=None) -> int:
     parser.add_argument("--search-margin", type=non_negative_float, default=0.3,
                         help="how much more the critic must value a candidate than the greedy action (default 0.3)")
     args = parser.parse_args(argv)
-    run_dir = Path(args.checkpoint) if Path(args.checkpoint).is_dir() else Path(args.checkpoint).parent
-    out = Path(args.out) if args.out else run_dir / "evaluation.json"
-    if out.is_dir():
-        parser.error(f"--out {out} is a directory: name a .json file")
-    from arm_mj.run.rundir import check_not_run_file
+    if args.policy is not None:
+        if args.env is None:
+            parser.error("--env is required with --policy: name the arm_mj id to score it on, "
+                         "e.g. --env arm_mj/ThreeLinkTorque-v0")
+        if args.critic_search:
+            parser.error("--critic-search goes with --checkpoint: it searches a checkpoint's critic")
+    elif args.env is not None or args.batched:
+        parser.error(f"{'--env' if args.env is not None else '--batched'} goes with --policy: a checkpoint is "
+                     f"scored on its run's env, in batches")
+    if args.out:
+        out = Path(args.out)
+    elif args.checkpoint is not None:
+        out = (Path(args.checkpoint) if Path(args.checkpoint).is_dir() else Path(args.checkpoint).parent) / "evaluation.json"
+    else:
+        out = None
+    if out is not None:
+        if out.is_dir():
+            parser.error(f"--out {out} is a directory: name a .json file")
+        from arm_mj.run.rundir import check_not_run_file
 
-    check_not_run_file(out)
+        check_not_run_file(out)
 
     from arm_mj.render.gl import ignore_gl_setting
 
     ignore_gl_setting()  # evaluation renders nothing: MUJOCO_GL is no concern of it
+    record = _score_policy(args) if args.policy is not None else _score_checkpoint(args)
+    detail = record.pop("episodes_detail")
+    # Printed first: a write that fails must not lose the evaluation.
+    print(json.dumps(record, indent=2), flush=True)
+    if out is None:
+        print("not written: pass --out FILE to keep the record with each episode")
+        return 0
     from arm_mj.run.checkpoint import write_json
+
+    try:
+        write_json(out, {**record, "episodes_detail": detail})
+    except OSError as err:
+        raise OSError(f"cannot write {out} ({err.strerror or err}); the evaluation is printed above: "
+                      f"pass --out to a writable file to keep its per-episode detail") from None
+    print(f"wrote {out}")
+    return 0
+
+
+def _score_policy(args) -> dict:
+    """The record of `--policy` on `--env`, as `arm_mj.benchmark.score` gives it, with each episode."""
+    from arm_mj.benchmark import score
+    from arm_mj.env.registration import id_arm
+
+    id_arm(args.env)  # a bad id is named before the user's module is imported
+    policy = load_callable(args.policy)
+    record = score(policy, args.env, args.goal_set, args.episodes, batched=args.batched, details=True)
+    return {**record, "policy": args.policy}
+
+
+def _score_checkpoint(args) -> dict:
+    """The record of `--checkpoint`'s greedy actor (or its critic search), with each episode."""
+    from arm_mj.benchmark import make_record
     from arm_mj.env.gym_env import make_env
+    from arm_mj.env.registration import GENERIC_ID, LINKS, env_id
     from arm_mj.run.heldout import HeldOutEvaluator
     from arm_mj.run.policy import CriticSearchPolicy, load_policy
 
@@ -62,18 +166,9 @@ def main(argv=None) -> int:
                                  goal_set=args.goal_set)
     summary, results = evaluator.run(policy)
     evaluator.close()
-    summary = {"checkpoint": str(args.checkpoint), "model": cfg.model, "mode": cfg.mode,
-               "goal_mode": cfg.goal_mode, "goal_set": args.goal_set, "policy": acting, **summary}
-    # Printed first: a write that fails must not lose the evaluation.
-    print(json.dumps(summary, indent=2), flush=True)
-    try:
-        write_json(out, {**summary, "episodes_detail": [r.__dict__ for r in results]})
-    except OSError as err:
-        raise OSError(f"cannot write {out} ({err.strerror or err}); the evaluation is printed above: "
-                      f"pass --out to a writable file to keep its per-episode detail") from None
-    print(f"wrote {out}")
-    return 0
-
+    name = env_id(cfg.model, cfg.mode) if cfg.model in LINKS else GENERIC_ID
+    return make_record(summary, name, args.goal_set, results, checkpoint=str(args.checkpoint), model=cfg.model,
+                       mode=cfg.mode, goal_mode=cfg.goal_mode, policy=acting)
 
 if __name__ == "__main__":
     sys.exit(main())

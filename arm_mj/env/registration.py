@@ -42,6 +42,22 @@ def env_id(model: str, mode: str) -> str:
     return f"arm_mj/{arms[model]}{names[mode]}-v0"
 
 
+def id_arm(name: str) -> tuple[str, str]:
+    """'arm_mj/TwoLinkTorque-v0' -> ('two_link', 'torque'): the bundled arm and mode of an id; a
+    ValueError names the fix for the generic id or any other."""
+    ids = {env_id(model, mode): (model, mode) for model in ARMS.values() for mode in MODE_NAMES.values()}
+    if name in ids:
+        return ids[name]
+    if name == GENERIC_ID:
+        raise ValueError(f"{GENERIC_ID} names no arm and has no time limit: name a bundled arm's id, e.g. "
+                         f"arm_mj/ThreeLinkTorque-v0")
+    if not isinstance(name, str) or not name.startswith("arm_mj/"):
+        raise ValueError(f"{name!r} is not an arm_mj env id; name one, e.g. arm_mj/ThreeLinkTorque-v0 "
+                         f"(arm_mj/<Arm><Mode>-v0, Arm TwoLink ... EightLink, Mode Kinematic, Position or Torque)")
+    raise ValueError(f"unknown env id {name!r}; the ids are arm_mj/<Arm><Mode>-v0, Arm one of {', '.join(ARMS)}, "
+                     f"Mode one of {', '.join(MODE_NAMES)}")
+
+
 def check_id_arm(id_joints: int | None, n_joints: int, model, mode: str) -> None:
     """A ValueError unless an id's arm (of `id_joints` joints, None for the generic id) has
     `n_joints`: a bundled id's time limit, 100 x id_joints, would not be this arm's."""
