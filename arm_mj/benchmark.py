@@ -117,7 +117,8 @@ def score(policy: Callable, env_id_or_env, goal_set: str = "test", episodes: int
     episode too (`episodes_detail`, as `arm_mj.evaluate --out` writes it).
 
     `policy` maps one observation to one action, or with `batched` an (n, obs_dim) array to (n, act_dim).
-    `env_id_or_env` is an arm_mj Gymnasium id (made with `env_kwargs`) or an env made from one.
+    `env_id_or_env` is an arm_mj Gymnasium id (made with `env_kwargs`; observation="goal" scores a policy
+    of the goal observation, one at a time, on the same episodes) or an env made from one.
     Episode i is reset(seed=first_seed + i) of the goal set, the same for every policy."""
     from arm_mj.run.heldout import MAX_EPISODES, evaluate, evaluate_batched, goal_set_seed
 
@@ -137,6 +138,9 @@ def score(policy: Callable, env_id_or_env, goal_set: str = "test", episodes: int
         if batched:
             if factory is None:
                 raise ValueError("a batched policy needs an env id, so that the benchmark can make its envs")
+            if getattr(env.unwrapped, "goal_observation", False):
+                raise ValueError("a batched policy takes flat observations; score a policy of the goal "
+                                 "observation with batched=False")
             envs += [factory() for _ in range(min(BATCH_WIDTH, episodes) - 1)]
             summary, results = evaluate_batched(envs, checked, episodes, first)
         else:

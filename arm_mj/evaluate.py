@@ -81,6 +81,9 @@ def main(argv=None) -> int:
                         help="the arm_mj id a --policy is scored on, e.g. arm_mj/ThreeLinkTorque-v0")
     parser.add_argument("--batched", action="store_true",
                         help="the --policy maps a batch of observations (n, obs_dim) to actions (n, act_dim)")
+    parser.add_argument("--observation", choices=("flat", "goal"), default="flat",
+                        help="what a --policy is given: flat, the vector (default), or goal, the Dict of "
+                             "observation, achieved_goal and desired_goal (one at a time)")
     parser.add_argument("--episodes", type=positive_int, default=100, help="held-out goals (default 100)")
     parser.add_argument("--set", dest="goal_set", choices=("test", "validation"), default="test",
                         help="goal set: test, the one figures are reported on (default), or validation, the one "
@@ -100,13 +103,16 @@ def main(argv=None) -> int:
                          "e.g. --env arm_mj/ThreeLinkTorque-v0")
         if args.critic_search:
             parser.error("--critic-search goes with --checkpoint: it searches a checkpoint's critic")
-    elif args.env is not None or args.batched:
-        parser.error(f"{'--env' if args.env is not None else '--batched'} goes with --policy: a checkpoint is "
-                     f"scored on its run's env, in batches")
+    else:
+        given = [name for name, value in (("--env", args.env), ("--batched", args.batched),
+                                          ("--observation", args.observation != "flat")) if value]
+        if given:
+            parser.error(f"{given[0]} goes with --policy: a checkpoint is scored on its run's env, in batches")
     if args.out:
         out = Path(args.out)
     elif args.checkpoint is not None:
-        out = (Path(args.checkpoint) if Path(args.checkpoint).is_dir() else Path(args.checkpoint).parent) / "evaluation.json"
+        run_dir = Path(args.checkpoint) if Path(args.checkpoint).is_dir() else Path(args.checkpoint).parent
+        out = run_dir / "evaluation.json"
     else:
         out = None
     if out is not None:
@@ -144,7 +150,11 @@ def _score_policy(args) -> dict:
 
     id_arm(args.env)  # a bad id is named before the user's module is imported
     policy = load_callable(args.policy)
-    record = score(policy, args.env, args.goal_set, args.episodes, batched=args.batched, details=True)
+    if args.batched and args.observation == "goal":
+        raise ValueError("--batched takes flat observations; score a policy of the goal observation one at a "
+                         "time (leave out --batched)")
+    kwargs = {"observation": "goal"} if args.observation == "goal" else {}
+    record = score(policy, args.env, args.goal_set, args.episodes, batched=args.batched, details=True, **kwargs)
     return {**record, "policy": args.policy}
 
 

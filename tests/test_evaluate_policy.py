@@ -133,3 +133,23 @@ def test_a_module_that_fails_to_import_gets_one_line(capsys, tmp_path):
     needs = tmp_path / "needs.py"
     needs.write_text("import not_installed_anywhere\n")
     _refused(capsys, "--policy", f"{needs}:act", "--env", ENV, words=("not_installed_anywhere", "install what it imports"))
+
+
+def first_points(obs):
+    """An action from the first joint point only: the same from the flat and the goal observation."""
+    points = obs["observation"] if isinstance(obs, dict) else obs
+    return np.clip(points[:2] * 3, -1, 1).astype(np.float32)
+
+
+def test_a_policy_of_the_goal_observation_scores_as_on_the_flat_one(capsys, tmp_path):
+    goal = score(first_points, ENV, episodes=3, observation="goal")
+    assert goal == score(first_points, ENV, episodes=3)
+    status, printed, err = _main(capsys, "--policy", f"{__name__}:first_points", "--env", ENV, "--episodes", 3,
+                                 "--observation", "goal")
+    assert status == 0, err
+    assert json.loads(printed[: printed.rindex("}") + 1]) == {**goal, "policy": f"{__name__}:first_points"}
+    _refused(capsys, "--policy", f"{__name__}:first_points", "--env", ENV, "--observation", "goal", "--batched",
+             words=("--batched takes flat observations",))
+    _refused(capsys, "--checkpoint", "run", "--observation", "goal", words=("--observation goes with --policy",))
+    with pytest.raises(ValueError, match="batched policy takes flat observations"):
+        score(first_points, ENV, episodes=2, batched=True, observation="goal")

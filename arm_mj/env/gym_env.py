@@ -8,9 +8,9 @@ import numpy as np
 from dm_control.rl import control
 from gymnasium import spaces
 
+from arm_mj.env import reach_math
 from arm_mj.env.dm_environment import build
 from arm_mj.env.models import load_arm
-from arm_mj.env import reach_math
 from arm_mj.env.registration import GENERIC_ID, check_id_arm, check_observation, default_time_limit
 from arm_mj.env.step import advance
 from arm_mj.env.task import CONTROL_DT, ReachOptions, check_seed
