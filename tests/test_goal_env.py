@@ -137,3 +137,15 @@ def test_sb3_env_checker_passes_on_the_goal_env():
     env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     env = gym.make("arm_mj/TwoLinkTorque-v0", observation="goal")
     env_checker.check_env(env.unwrapped, warn=True)
+
+
+def test_sb3_sac_with_her_trains_on_the_goal_env_unmodified():
+    sb3 = pytest.importorskip("stable_baselines3")
+    env = gym.make("arm_mj/TwoLinkTorque-v0", observation="goal")
+    model = sb3.SAC("MultiInputPolicy", env, replay_buffer_class=sb3.HerReplayBuffer, learning_starts=210,
+                    batch_size=32, policy_kwargs={"net_arch": [16, 16]}, seed=0)
+    model.learn(240)  # past the first 200-step episode, which HER needs to relabel
+    samples = model.replay_buffer.sample(64, env=model.get_vec_normalize_env())
+    goals = {key: samples.next_observations[key].numpy() for key in ("achieved_goal", "desired_goal")}
+    relabelled = env.unwrapped.compute_reward(goals["achieved_goal"], goals["desired_goal"], None)
+    assert np.array_equal(samples.rewards.numpy().ravel(), relabelled.astype(np.float32))
