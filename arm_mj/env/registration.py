@@ -14,6 +14,16 @@ LINKS = {model: n for n, model in enumerate(ARMS.values(), start=2)}
 MODE_NAMES = {"Kinematic": "kinematic", "Position": "position", "Torque": "torque"}
 
 
+OBSERVATIONS = ("flat", "goal")
+"""the single env's observations: the flat vector, or the goal-conditioned Dict of hindsight replay"""
+
+
+def check_observation(observation) -> None:
+    """A ValueError naming the choices unless `observation` is one of OBSERVATIONS."""
+    if not isinstance(observation, str) or observation not in OBSERVATIONS:
+        raise ValueError(f"unknown observation {observation!r}: choose one of {', '.join(map(repr, OBSERVATIONS))}")
+
+
 def default_time_limit(n_joints: int) -> int:
     """The tutorial's episode length: 200 steps for 2 links, 300 for 3 (100 per link)."""
     return 100 * n_joints
@@ -30,6 +40,22 @@ def env_id(model: str, mode: str) -> str:
     if mode not in names:
         raise ValueError(f"unknown mode {mode!r}: choose one of {', '.join(names)}")
     return f"arm_mj/{arms[model]}{names[mode]}-v0"
+
+
+def id_arm(name: str) -> tuple[str, str]:
+    """'arm_mj/TwoLinkTorque-v0' -> ('two_link', 'torque'): the bundled arm and mode of an id; a
+    ValueError names the fix for the generic id or any other."""
+    ids = {env_id(model, mode): (model, mode) for model in ARMS.values() for mode in MODE_NAMES.values()}
+    if name in ids:
+        return ids[name]
+    if name == GENERIC_ID:
+        raise ValueError(f"{GENERIC_ID} names no arm and has no time limit: name a bundled arm's id, e.g. "
+                         f"arm_mj/ThreeLinkTorque-v0")
+    if not isinstance(name, str) or not name.startswith("arm_mj/"):
+        raise ValueError(f"{name!r} is not an arm_mj env id; name one, e.g. arm_mj/ThreeLinkTorque-v0 "
+                         f"(arm_mj/<Arm><Mode>-v0, Arm TwoLink ... EightLink, Mode Kinematic, Position or Torque)")
+    raise ValueError(f"unknown env id {name!r}; the ids are arm_mj/<Arm><Mode>-v0, Arm one of {', '.join(ARMS)}, "
+                     f"Mode one of {', '.join(MODE_NAMES)}")
 
 
 def check_id_arm(id_joints: int | None, n_joints: int, model, mode: str) -> None:
