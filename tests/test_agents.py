@@ -606,9 +606,9 @@ def test_a_stored_config_without_a_newer_field_matches_its_default():
     from arm_mj.run.loop import config_changes
 
     stored = DDPGConfig().to_dict()
-    del stored["n_step"]  # as if written before the field existed
+    del stored["policy_delay"]  # as if written before the field existed
     assert config_changes(stored, DDPGConfig().to_dict()) == []
-    assert config_changes(stored, DDPGConfig(n_step=3).to_dict()) == ["n_step"]
+    assert config_changes(stored, DDPGConfig(policy_delay=2).to_dict()) == ["policy_delay"]
 
 
 def test_a_stored_penalty_without_a_knee_was_written_with_the_knee_at_2():

@@ -301,8 +301,11 @@ def test_check_video_path_refuses_a_directory_os_access_calls_unwritable(tmp_pat
 def test_a_failed_write_leaves_no_file_and_no_new_directory(tmp_path, monkeypatch):
     import imageio.v2 as imageio
 
-    def half_written(path, frames, **kwargs):
-        Path(path).write_bytes(b"GIF89a truncated")
+    def half_written(target, frames, **kwargs):
+        if hasattr(target, "write"):  # encoded in memory first
+            target.write(b"GIF89a truncated")
+        else:
+            Path(target).write_bytes(b"GIF89a truncated")
         raise OSError("No space left on device")
 
     monkeypatch.setattr(imageio, "mimsave", half_written)
