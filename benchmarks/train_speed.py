@@ -3,6 +3,7 @@
     python -m benchmarks.train_speed updates           # update samples/s against a plain baseline and the matmul limit
     python -m benchmarks.train_speed threads           # the plain command alone and beside a busy core
     python -m benchmarks.train_speed batches [--model seven_link --mode torque --batch-sizes 4096 1024]
+    python -m benchmarks.train_speed batches --candidate "C=" --candidate "U4=--updates-per-step 0.25"
     python -m benchmarks.train_speed env [--quick]     # the vector env (benchmarks.vector_speed)
     pip install -e ".[bench]" && python -m benchmarks.train_speed time-to-success [--seeds 1]
     python -m benchmarks.train_speed all               # every table, in one run
@@ -21,8 +22,9 @@ threads: steps/s of `python -m arm_mj.train` (2-link kinematic, 6,000 steps,
 beside one busy core (`python -c "while True: pass"`).
 
 batches: steps/s of `python -m arm_mj.train` on one arm (default 7-link torque, 6,000
-steps, 4,000 of them learning, 1 torch thread) at each update batch size, round-robin:
-what the update's samples per transition cost where it counts, in the plain command.
+steps, 4,000 of them learning, 1 torch thread) at each update batch size, or for each
+`--candidate NAME=FLAGS`, round-robin: what a learner's update costs where it counts, in
+the plain command.
 
 time-to-success: wall time (evaluation excluded) until the held-out success
 (the same 100 goals) first reaches the threshold on the 2-link torque arm, for
@@ -234,19 +236,34 @@ def threads(args) -> None:
         print(f"| {name} | {alone:,.0f} | {beside:,.0f} | {beside / alone:.0%} | {beside / best_alone:.0%} |")
 
 
+def _candidates(args) -> dict[str, tuple[str, ...]]:
+    """NAME -> train flags: each --candidate NAME=FLAGS, else one per --batch-sizes entry."""
+    if args.candidate:
+        return {name: tuple(flags.split()) for name, flags in (c.split("=", 1) for c in args.candidate)}
+    return {f"batch {b:,}": ("--batch-size", str(b)) for b in args.batch_sizes}
+
+
+def _candidate(text: str) -> str:
+    name, sep, _ = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is not NAME=FLAGS; write e.g. 'U4=--updates-per-step 0.25'")
+    return text
+
+
 def batches(args) -> None:
-    rates = {b: [] for b in args.batch_sizes}
+    candidates = _candidates(args)
+    rates = {name: [] for name in candidates}
     for _ in range(args.repeats):
-        for b in args.batch_sizes:
-            rates[b].append(_plain_command_rate(1, False, args.model, args.mode, ("--batch-size", str(b))))
-    first = args.batch_sizes[0]
-    print(f"\nthe plain command ({args.model} {args.mode}, 6,000 steps, 4,000 learning, 1 torch thread, 16 arms, "
-          f"one update per batched step), steps/s, median of {args.repeats} round-robin repeats\n")
-    print(f"| update batch | samples per transition | steps/s | × batch {first} |")
-    print("|---:|---:|---:|---:|")
-    for b, values in rates.items():
+        for name, flags in candidates.items():
+            rates[name].append(_plain_command_rate(1, False, args.model, args.mode, flags))
+    first = next(iter(candidates))
+    print(f"\nthe plain command ({args.model} {args.mode}, 6,000 steps, 4,000 learning, 1 torch thread, 16 arms), "
+          f"steps/s, median of {args.repeats} round-robin repeats\n")
+    print(f"| candidate | train flags | steps/s | × {first} |")
+    print("|---|---|---:|---:|")
+    for name, values in rates.items():
         ratio = statistics.median(v / f for v, f in zip(values, rates[first]))
-        print(f"| {b:,} | {b // 16} | {statistics.median(values):,.0f} | {ratio:.2f} |")
+        print(f"| {name} | `{' '.join(candidates[name]) or '(defaults)'}` | {statistics.median(values):,.0f} | {ratio:.2f} |")
 
 
 # --- time to success ----------------------------------------------------------------------
@@ -369,6 +386,9 @@ def main(argv=None) -> int:
                      help="its actuation (default torque)")
     arm.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[4096, 1024], metavar="B",
                      help="update batch sizes, the first the reference (default 4096 1024)")
+    arm.add_argument("--candidate", action="append", type=_candidate, metavar="NAME=FLAGS",
+                     help="a learner to time, as train flags, e.g. 'U4=--updates-per-step 0.25'; repeat it, the "
+                          "first the reference (replaces --batch-sizes; '' flags: the defaults)")
     for name, parents in (("updates", [timing]), ("threads", [timing]), ("batches", [timing, arm]),
                           ("env", [env_options]),
                           ("time-to-success", [success]), ("all", [timing, env_options, success])):
@@ -380,6 +400,12 @@ def main(argv=None) -> int:
         from arm_mj.env.models import load_arm
 
         load_arm(args.model, args.mode)  # a bad --model is one line here, not a failed subprocess per row
+        for name, flags in _candidates(args).items():
+            check = subprocess.run([sys.executable, "-m", "arm_mj.train", "--model", args.model, "--mode", args.mode,
+                                    *flags, "--print-config"], capture_output=True, text=True)
+            if check.returncode != 0:
+                reason = (check.stderr.strip().splitlines() or ["train refused them"])[-1].removeprefix("error: ")
+                parser.error(f"--candidate {name}: {reason}")
     if args.what in ("time-to-success", "all"):
         import importlib.util
 
