@@ -28,8 +28,8 @@ class DDPGConfig:
     actor_lr_decay_updates: int = 3_750
     """updates over which the actor learning rate moves linearly from actor_lr to actor_lr_final"""
     batch_size: int = 1024
-    """minibatch size sampled from the replay buffer per update; with one update per 16 transitions,
-    64 samples per transition: the update, not the env, is what a step costs on a CPU"""
+    """minibatch size sampled from the replay buffer per update; with two updates per 16 transitions,
+    128 samples per transition: the update, not the env, is what a step costs on a CPU"""
     buffer_size: int = 1_000_000
     """replay buffer capacity in transitions"""
     learning_starts: int = 2000
@@ -57,7 +57,7 @@ class DDPGConfig:
     """the most steps a held uniform action lasts"""
     ou_theta: float = 0.15
     """mean-reversion rate of the Ornstein-Uhlenbeck noise"""
-    updates_per_step: float = 0.0625
+    updates_per_step: float = 0.125
     """gradient updates per environment transition once learning has started (with a batch of
     envs, a fraction: e.g. 0.25 with 16 envs is 4 updates per batched step)"""
     n_step: int = 1

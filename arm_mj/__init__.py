@@ -13,7 +13,7 @@ environments) <- `arm_mj.render` (GL back-end, videos) <- `arm_mj.run`
 
 from arm_mj.env.registration import env_id, register_envs
 
-__version__ = "0.33.0"
+__version__ = "0.34.0"
 __all__ = ["env_id", "register_envs"]
 
 register_envs()
