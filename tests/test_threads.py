@@ -225,7 +225,8 @@ def test_a_run_whose_tuner_switches_threads_every_few_updates_trains_the_same_ru
         torch.set_num_threads(before)
     assert runs[1]["update_threads"] == {}
     used = runs[0]["update_threads"]
-    assert used["1"] > 10 and used["2"] > 10 and used["1"] + used["2"] == (2400 - 320) // 16 + 1
+    per_batched_step = round(agent_cfg.updates_per_step * cfg.num_envs)  # updates per step of the 16 arms
+    assert used["1"] > 10 and used["2"] > 10 and used["1"] + used["2"] == per_batched_step * ((2400 - 320) // 16 + 1)
 
     def rows(name, threads):
         with open(tmp_path / f"t{threads}" / name) as f:
