@@ -239,15 +239,16 @@ def threads(args) -> None:
 def _candidates(args) -> dict[str, tuple[str, ...]]:
     """NAME -> train flags: each --candidate NAME=FLAGS, else one per --batch-sizes entry."""
     if args.candidate:
-        return {name: tuple(flags.split()) for name, flags in (c.split("=", 1) for c in args.candidate)}
+        return dict(args.candidate)
     return {f"batch {b:,}": ("--batch-size", str(b)) for b in args.batch_sizes}
 
 
-def _candidate(text: str) -> str:
-    name, sep, _ = text.partition("=")
+def _candidate(text: str) -> tuple[str, tuple[str, ...]]:
+    """'NAME=FLAGS' -> (NAME, the flags split as a shell would split plain words)."""
+    name, sep, flags = text.partition("=")
     if not sep or not name.strip():
         raise argparse.ArgumentTypeError(f"{text!r} is not NAME=FLAGS; write e.g. 'U4=--updates-per-step 0.25'")
-    return text
+    return name, tuple(flags.split())
 
 
 def batches(args) -> None:
